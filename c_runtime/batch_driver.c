@@ -180,18 +180,26 @@ void CDMGEN_FN(_batch_affine)(size_t n, int rows, int k, const double *m, size_t
  *   (pending becomes cmd);
  *   u = dist (the lane's group), u[u_index[j]] = u[u_index[j]] + applied[j];
  *   xp = [Phi Gamma] [xp; u].
+ * The lanes run in tiles of CDMGEN_TILE: a tile's plants and states stay in the cache over the
+ * block, and the plant's row sums run across the tile's lanes at once (each lane's sum still
+ * left to right from the j = 0 product: lanes are independent, so the loop over lanes is
+ * vectorised without reordering any lane's operations; -ffp-contract=off keeps every
+ * product and sum separately rounded). The plant matrices are tile-interleaved: with
+ * out_tile != 0, out_m[tile * out_tile + (i * k + j) * CDMGEN_TILE + q] is row i, column j of
+ * lane tile * CDMGEN_TILE + q (lanes past n padded with zeros); out_tile == 0: one (rows x k)
+ * row-major matrix shared by every lane; likewise upd_m (np x k) with upd_tile.
  * z (np + mp, n) is [xp; u_held] of every lane, pending (nu, n) the delayed commands (NULL
  * without delay); both are read and written. ref is (steps, nr, ref_groups), dist (steps, mp,
  * dist_groups): lane l uses group l / (n / groups). Recorded per step k and lane l (arrays
  * (steps, ., n), lanes last): the inputs v_rec = [ref; meas] as the step read them, the
  * commands cmd_rec, the whole state after the step s_rec[k * n + l] and the plant outputs
  * y_rec[rec_pos[r]]. Only lanes l_begin <= l < l_end are run (separate ranges may run in
- * separate threads: they share no data). Returns 0, or -1 (nothing run) when the plant is
- * larger than CDMGEN_AFFINE_MAX, an index or the lane range is out of range or the groups do
- * not divide the lanes. */
+ * separate threads: they share no data); l_begin is a multiple of CDMGEN_TILE. Returns 0, or
+ * -1 (nothing run) when the plant is larger than CDMGEN_AFFINE_MAX, an index or the lane
+ * range is out of range or the groups do not divide the lanes. */
 int CDMGEN_FN(_batch_run)(cdmgen_batch_state_t *s, size_t n, int steps, int np_, int mp,
-                          int rows, const double *out_m, size_t out_stride,
-                          const double *upd_m, size_t upd_stride, double *z, double *pending,
+                          int rows, const double *out_m, size_t out_tile,
+                          const double *upd_m, size_t upd_tile, double *z, double *pending,
                           const int *u_index, const int *meas_pos, int nrec,
                           const int *rec_pos, const double *ref, size_t ref_groups,
                           const double *dist, size_t dist_groups,
@@ -200,10 +208,81 @@ int CDMGEN_FN(_batch_run)(cdmgen_batch_state_t *s, size_t n, int steps, int np_,
                           size_t l_end);
 
 #define CDMGEN_TILE 32u
+#define CDMGEN_TQ ((int)CDMGEN_TILE)
+
+typedef double cdmgen_tile_t[CDMGEN_TILE];
+
+/* out[i][q] = sum_j m[i][j][q] zt[j][q] (tile-interleaved matrices, one per lane), each lane's
+ * row summed left to right from the j = 0 product; k >= 1. */
+static void cdmgen_tile_rows(int rows, int k, const double *restrict m,
+                             const double *restrict zt, double *restrict out)
+{
+    int i, j;
+    size_t q;
+    for (i = 0; i < rows; ++i) {
+        const double *restrict mi = m + (size_t)i * (size_t)k * CDMGEN_TILE;
+        double acc[CDMGEN_TILE];
+        for (q = 0; q < CDMGEN_TILE; ++q) {
+            acc[q] = mi[q] * zt[q];
+        }
+        for (j = 1; j < k; ++j) {
+            const double *restrict mij = mi + (size_t)j * CDMGEN_TILE;
+            for (q = 0; q < CDMGEN_TILE; ++q) {
+                acc[q] = acc[q] + mij[q] * zt[(size_t)j * CDMGEN_TILE + q];
+            }
+        }
+        for (q = 0; q < CDMGEN_TILE; ++q) {
+            out[(size_t)i * CDMGEN_TILE + q] = acc[q];
+        }
+    }
+}
+
+/* The same with one (rows x k) row-major matrix shared by every lane. */
+static void cdmgen_tile_rows_shared(int rows, int k, const double *restrict m,
+                                    const double *restrict zt, double *restrict out)
+{
+    int i, j;
+    size_t q;
+    for (i = 0; i < rows; ++i) {
+        const double *restrict mi = m + (size_t)i * (size_t)k;
+        double acc[CDMGEN_TILE];
+        const double m0 = mi[0];
+        for (q = 0; q < CDMGEN_TILE; ++q) {
+            acc[q] = m0 * zt[q];
+        }
+        for (j = 1; j < k; ++j) {
+            const double mj = mi[j];
+            for (q = 0; q < CDMGEN_TILE; ++q) {
+                acc[q] = acc[q] + mj * zt[(size_t)j * CDMGEN_TILE + q];
+            }
+        }
+        for (q = 0; q < CDMGEN_TILE; ++q) {
+            out[(size_t)i * CDMGEN_TILE + q] = acc[q];
+        }
+    }
+}
+
+static void cdmgen_tile_map(int rows, int k, const double *m, size_t tile_stride, size_t tile,
+                            const double *zt, double *out)
+{
+    int i;
+    size_t q;
+    if (k <= 0) {
+        for (i = 0; i < rows; ++i) {
+            for (q = 0; q < CDMGEN_TILE; ++q) {
+                out[(size_t)i * CDMGEN_TILE + q] = 0.0;
+            }
+        }
+    } else if (tile_stride == 0u) {
+        cdmgen_tile_rows_shared(rows, k, m, zt, out);
+    } else {
+        cdmgen_tile_rows(rows, k, m + tile * tile_stride, zt, out);
+    }
+}
 
 int CDMGEN_FN(_batch_run)(cdmgen_batch_state_t *s, size_t n, int steps, int np_, int mp,
-                          int rows, const double *out_m, size_t out_stride,
-                          const double *upd_m, size_t upd_stride, double *z, double *pending,
+                          int rows, const double *out_m, size_t out_tile,
+                          const double *upd_m, size_t upd_tile, double *z, double *pending,
                           const int *u_index, const int *meas_pos, int nrec,
                           const int *rec_pos, const double *ref, size_t ref_groups,
                           const double *dist, size_t dist_groups,
@@ -213,17 +292,18 @@ int CDMGEN_FN(_batch_run)(cdmgen_batch_state_t *s, size_t n, int steps, int np_,
 {
     const int k = np_ + mp;
     const size_t nv = (size_t)CDMGEN_NR + (size_t)CDMGEN_NY;
-    double zt[CDMGEN_TILE][CDMGEN_AFFINE_MAX], y[CDMGEN_AFFINE_MAX], xn[CDMGEN_AFFINE_MAX];
+    cdmgen_tile_t zt[CDMGEN_AFFINE_MAX], y[CDMGEN_AFFINE_MAX], xn[CDMGEN_AFFINE_MAX];
+    cdmgen_tile_t applied[CDMGEN_BUF(CDMGEN_NU)];
     size_t gref[CDMGEN_TILE], gdist[CDMGEN_TILE];
-    double applied[CDMGEN_BUF(CDMGEN_NU)];
     cdmgen_batch_real_t r[CDMGEN_BUF(CDMGEN_NR)];
     cdmgen_batch_real_t m[CDMGEN_BUF(CDMGEN_NY)];
     cdmgen_batch_real_t c[CDMGEN_BUF(CDMGEN_NU)];
-    size_t l0, q, rg, dg;
-    int i, j, t;
+    size_t l0, rg, dg;
+    int i, j, t, q;
     if (np_ < 0 || mp < 0 || k > CDMGEN_AFFINE_MAX || rows < 0 || rows > CDMGEN_AFFINE_MAX ||
             steps < 0 || nrec < 0 || ref_groups == 0u || dist_groups == 0u ||
-            n % ref_groups != 0u || n % dist_groups != 0u || l_begin > l_end || l_end > n) {
+            n % ref_groups != 0u || n % dist_groups != 0u || l_begin > l_end || l_end > n ||
+            l_begin % CDMGEN_TILE != 0u) {
         return -1;
     }
     for (j = 0; j < CDMGEN_NU; ++j) {
@@ -244,64 +324,80 @@ int CDMGEN_FN(_batch_run)(cdmgen_batch_state_t *s, size_t n, int steps, int np_,
     rg = n / ref_groups;
     dg = n / dist_groups;
     r[0] = m[0] = c[0] = 0;
-    applied[0] = 0.0;
-    /* tiles of lanes: a tile's plants and states stay in the cache over the block, and each
-     * step's records of the tile are contiguous */
     for (l0 = l_begin; l0 < l_end; l0 += CDMGEN_TILE) {
-        const size_t lt = (l_end - l0 < CDMGEN_TILE) ? l_end - l0 : CDMGEN_TILE;
-        for (q = 0u; q < lt; ++q) {
+        const size_t tile = l0 / CDMGEN_TILE;
+        const int lt = (int)((l_end - l0 < CDMGEN_TILE) ? l_end - l0 : CDMGEN_TILE);
+        for (q = 0; q < CDMGEN_TQ; ++q) {      /* lanes past the range: zero, never stored */
+            const size_t l = l0 + (size_t)q;
             for (j = 0; j < k; ++j) {
-                zt[q][j] = z[(size_t)j * n + l0 + q];
+                zt[j][q] = (q < lt) ? z[(size_t)j * n + l] : 0.0;
             }
-            gref[q] = (l0 + q) / rg;
-            gdist[q] = (l0 + q) / dg;
+            for (j = 0; j < CDMGEN_NU; ++j) {
+                applied[j][q] = 0.0;
+            }
+            gref[q] = (q < lt) ? l / rg : 0u;
+            gdist[q] = (q < lt) ? l / dg : 0u;
         }
         for (t = 0; t < steps; ++t) {
             const double *rt = ref + (size_t)t * (size_t)CDMGEN_NR * ref_groups;
             const double *dt = dist + (size_t)t * (size_t)mp * dist_groups;
-            for (q = 0u; q < lt; ++q) {
-                const size_t l = l0 + q;
-                const size_t base = (size_t)t * n + l;
-                const size_t gr = gref[q], gd = gdist[q];
-                double *zl = zt[q];
-                cdmgen_affine_lane(rows, k, out_m + l * out_stride, zl, y);
-                for (i = 0; i < nrec; ++i) {
-                    y_rec[((size_t)t * (size_t)nrec + (size_t)i) * n + l] = y[rec_pos[i]];
+            cdmgen_tile_map(rows, k, out_m, out_tile, tile, zt[0], y[0]);
+            for (i = 0; i < nrec; ++i) {
+                double *yr = y_rec + ((size_t)t * (size_t)nrec + (size_t)i) * n + l0;
+                for (q = 0; q < lt; ++q) {
+                    yr[q] = y[rec_pos[i]][q];
                 }
+            }
+            for (q = 0; q < lt; ++q) {
+                const size_t l = l0 + (size_t)q;
+                const size_t base = (size_t)t * n + l;
                 for (i = 0; i < CDMGEN_NR; ++i) {
-                    r[i] = (cdmgen_batch_real_t)rt[(size_t)i * ref_groups + gr];
+                    r[i] = (cdmgen_batch_real_t)rt[(size_t)i * ref_groups + gref[q]];
                     v_rec[((size_t)t * nv + (size_t)i) * n + l] = r[i];
                 }
                 for (i = 0; i < CDMGEN_NY; ++i) {
-                    m[i] = (cdmgen_batch_real_t)y[meas_pos[i]];
+                    m[i] = (cdmgen_batch_real_t)y[meas_pos[i]][q];
                     v_rec[((size_t)t * nv + (size_t)CDMGEN_NR + (size_t)i) * n + l] = m[i];
                 }
-                CDMGEN_FN(_step)(&s[l], r, m, c);
-                s_rec[base] = s[l];
+                /* the step runs on its record (a copy of the state before it): no wide
+                 * reload of the fields it has just stored */
+                s_rec[base] = (t == 0) ? s[l] : s_rec[base - n];
+                CDMGEN_FN(_step)(&s_rec[base], r, m, c);
                 for (j = 0; j < CDMGEN_NU; ++j) {
                     cmd_rec[((size_t)t * (size_t)CDMGEN_NU + (size_t)j) * n + l] = c[j];
                     if (pending != NULL) {
-                        applied[j] = pending[(size_t)j * n + l];
+                        applied[j][q] = pending[(size_t)j * n + l];
                         pending[(size_t)j * n + l] = (double)c[j];
                     } else {
-                        applied[j] = (double)c[j];
+                        applied[j][q] = (double)c[j];
                     }
                 }
-                for (i = 0; i < mp; ++i) {
-                    zl[np_ + i] = dt[(size_t)i * dist_groups + gd];
+            }
+            for (i = 0; i < mp; ++i) {
+                const double *di = dt + (size_t)i * dist_groups;
+                for (q = 0; q < CDMGEN_TQ; ++q) {
+                    zt[np_ + i][q] = di[gdist[q]];
                 }
-                for (j = 0; j < CDMGEN_NU; ++j) {
-                    zl[np_ + u_index[j]] = zl[np_ + u_index[j]] + applied[j];
+            }
+            for (j = 0; j < CDMGEN_NU; ++j) {
+                const int p = np_ + u_index[j];
+                for (q = 0; q < CDMGEN_TQ; ++q) {
+                    zt[p][q] = zt[p][q] + applied[j][q];
                 }
-                cdmgen_affine_lane(np_, k, upd_m + l * upd_stride, zl, xn);
-                for (i = 0; i < np_; ++i) {
-                    zl[i] = xn[i];
+            }
+            cdmgen_tile_map(np_, k, upd_m, upd_tile, tile, zt[0], xn[0]);
+            for (i = 0; i < np_; ++i) {
+                for (q = 0; q < CDMGEN_TQ; ++q) {
+                    zt[i][q] = xn[i][q];
                 }
             }
         }
-        for (q = 0u; q < lt; ++q) {
+        for (q = 0; q < lt; ++q) {
             for (j = 0; j < k; ++j) {
-                z[(size_t)j * n + l0 + q] = zt[q][j];
+                z[(size_t)j * n + l0 + (size_t)q] = zt[j][q];
+            }
+            if (steps > 0) {
+                s[l0 + (size_t)q] = s_rec[(size_t)(steps - 1) * n + l0 + (size_t)q];
             }
         }
     }

@@ -221,24 +221,28 @@ class BatchReference:
                 for j in self._both:
                     down[j] &= ~up[j]
                 us = u.copy()
-                np.copyto(us, self._hi_b, where=up)
-                np.copyto(us, self._lo_b, where=down)
                 sat = up | down
-                any_sat = sat.any(axis=0)
-                if any_sat.any():
-                    status[any_sat] = STATUS_SATURATED
+                # only the lanes at a limit are touched (exact selections, on those lanes)
+                lanes = np.flatnonzero(sat[0] if nu == 1 else sat.any(axis=0))
+                if lanes.size:
+                    up_l, down_l, sat_l = up[:, lanes], down[:, lanes], sat[:, lanes]
+                    us[:, lanes] = np.where(down_l, self._lo_b,
+                                            np.where(up_l, self._hi_b, u[:, lanes]))
+                    st_l = np.full(lanes.size, STATUS_SATURATED, dtype=np.uint8)
                     for j, rs, integ in self._aw_cmds:
+                        xn_r, x_r = xn[rs, lanes], x[rs, lanes]
                         if ir.anti_windup == "clamp":
-                            frz = (up[j] & (xn[rs] > x[rs])) | (down[j] & (xn[rs] < x[rs]))
+                            frz = (up_l[j] & (xn_r > x_r)) | (down_l[j] & (xn_r < x_r))
                             for i in integ:
-                                np.copyto(xn[i], x[i], where=frz)
-                            status[frz] |= STATUS_ANTI_WINDUP
+                                xn[i, lanes] = np.where(frz, x[i, lanes], xn[i, lanes])
+                            st_l[frz] |= STATUS_ANTI_WINDUP
                         else:
-                            e = us[j] - u[j]
+                            e = us[j, lanes] - u[j, lanes]
                             e *= self._aw[j]
-                            np.add(xn[rs], e, out=e)
-                            np.copyto(xn[rs], e, where=sat[j])
-                            status[sat[j]] |= STATUS_ANTI_WINDUP
+                            np.add(xn_r, e, out=e)
+                            xn[rs, lanes] = np.where(sat_l[j], e, xn_r)
+                            st_l[sat_l[j]] |= STATUS_ANTI_WINDUP
+                    status[lanes] = st_l
             else:
                 us = u.copy()
             xnew = xn.copy()

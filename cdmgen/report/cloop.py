@@ -106,7 +106,8 @@ class CLoop:
         Returns
         -------
         list of ndarray
-            Per run, the recorded output (N, steps).
+            Per run, the recorded output (N, steps) (a plant-major view of time-major
+            storage).
         """
         n, r = phi.shape[0], len(runs)
         plants = LanePlants(np.tile(phi, (r, 1, 1)), np.tile(gam, (r, 1, 1)), self.c, self.d)
@@ -125,4 +126,5 @@ class CLoop:
         for lane in bad[:max(0, KEEP - len(t.examples))]:
             t.examples.append(br.describe(int(lane)))
         y = br.y[:, 0, :]
-        return [np.ascontiguousarray(y[:, i * n:(i + 1) * n].T) for i in range(r)]
+        # views of the time-major records (no transposed copy of steps x lanes values)
+        return [y[:, i * n:(i + 1) * n].T for i in range(r)]

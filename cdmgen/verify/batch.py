@@ -175,7 +175,7 @@ class CBatch:
         if parts == 1:
             refused([self._run(*args, 0, self.n)])
             return lambda: None
-        cuts = [round(self.n * i / parts / 32) * 32 for i in range(parts)] + [self.n]
+        cuts = [round(self.n * i / parts / TILE) * TILE for i in range(parts)] + [self.n]
         run_c: Callable[..., int] = self._run
         futs = [_pool().submit(run_c, *args, lo, hi) for lo, hi in itertools.pairwise(cuts)]
 
@@ -291,6 +291,7 @@ class PlantMaps:
             self._fn = getattr(mod.lib, f"{mod.name}_batch_affine")
             self._out = np.ascontiguousarray(out, dtype=float)
             self._upd = np.ascontiguousarray(upd, dtype=float)
+            self._tiled: tuple[Array, int, Array, int] | None = None
         else:
             def split(mat: Array, k1: int) -> tuple[Array, Array]:
                 lanes_last = mat.transpose(1, 2, 0) if mat.ndim == 3 else mat
@@ -300,10 +301,15 @@ class PlantMaps:
             self._np_upd = LaneAffine(*split(upd, n), range(n))
 
     def block_args(self) -> tuple[Array, int, Array, int]:
-        """The C kernels' matrices and lane strides: outputs, then updates."""
+        """``name_batch_run``'s matrices and tile strides: outputs, then updates.
+
+        Per-lane matrices are tile-interleaved, (tiles, rows, k, TILE) with the lanes past N
+        zero, and the stride is one tile's; a shared matrix is passed as it is, stride 0.
+        """
         assert self._mod is not None
-        return (self._out, self.rows * self.k if self._out.ndim == 3 else 0, self._upd,
-                self.n * self.k if self._upd.ndim == 3 else 0)
+        if self._tiled is None:
+            self._tiled = (*_tiled(self._out), *_tiled(self._upd))
+        return self._tiled
 
     def _call(self, mat: Array, rows: int, z: Array, out: Array) -> None:
         stride = rows * self.k if mat.ndim == 3 else 0
@@ -324,6 +330,25 @@ class PlantMaps:
             return self._np_upd(z[:self.n], z[self.n:], out)
         self._call(self._upd, self.n, z, out)
         return out
+
+
+#: Lanes per tile of ``name_batch_run`` (``CDMGEN_TILE`` in ``c_runtime/batch_driver.c``).
+TILE = 32
+
+
+def _tiled(mat: Array) -> tuple[Array, int]:
+    """A map for ``name_batch_run``: (N, r, k) per lane -> (tiles, r, k, TILE), zero-padded.
+
+    A shared (r, k) matrix stays as it is (tile stride 0).
+    """
+    if mat.ndim == 2:
+        return np.ascontiguousarray(mat, dtype=float), 0
+    n, r, k = mat.shape
+    tiles = -(-n // TILE)
+    out = np.zeros((tiles * TILE, r, k))
+    out[:n] = mat
+    t = np.ascontiguousarray(out.reshape(tiles, TILE, r, k).transpose(0, 2, 3, 1))
+    return t, r * k * TILE
 
 
 @dataclass

@@ -100,14 +100,31 @@ def block_steps(cb: CBatch, reference: bool, limit: int) -> int:
     return int(max(1, min(limit, BLOCK_STEPS, BLOCK_BYTES // max(1, per * cb.n))))
 
 
+#: Lane-steps the reference evaluates per numpy pass of :func:`replay` (its arrays stay in
+#: the cache).
+REPLAY_LANES = 1 << 16
+
+
 def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
            tamper: Callable[[int, str, Lanes, Any], None] | None = None) -> None:
     """Step the reference on the block's recorded inputs and compare every step with the C.
 
+    Every step of the block is one reference step of every lane from the state before it:
+    the reference's own state for the block's first step, and for step i > 0 the C's
+    recorded state after step i - 1. These steps do not depend on one another, so many
+    steps of every lane are evaluated in one pass (lanes x steps as the lanes of
+    :meth:`BatchReference.step`). That is the sequential replay, exactly: up to a lane's
+    first mismatch the C's state after step i - 1 *is* the reference's (bit for bit, by
+    induction from the block's first step), so each reference step gets the very state the
+    reference's own loop would have; and at the first step where the C's command or state
+    differs from the reference's step, it is reported with the same values. After a lane's
+    first mismatch nothing more is reported for it (as on every path).
+
     Parameters
     ----------
     rb : RefBatch
-        The batch reference (its state is the C's before the block, up to a mismatch).
+        The batch reference (its state is its own after the previous block; on return, its
+        state after the block's last step).
     rec : Records
         The block (its first ``nb`` steps), the reference's results written into it.
     k0 : int
@@ -117,27 +134,56 @@ def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
     check : _Checker
         Records each lane's first mismatch.
     tamper : callable, optional
-        For tests: ``tamper(k, "ref", v, rb)`` before the reference's step ``k``.
+        For tests: ``tamper(k, "ref", v, rb)`` before the reference's step ``k``, with that
+        step's inputs ``v`` (nv, N) to change (a change of ``rb``'s state is not seen
+        here: the reference's state before a step is the C's recorded one).
     """
-    for i in range(nb):
-        v = rec.v[i]
-        if tamper is not None:
-            v = v.copy()
-            tamper(k0 + i, "ref", v, rb)
-        rec.r_cmd[i] = rb.step(v)
-        s = rb.s
-        rec.r_x[i] = s.x
-        rec.r_scmd[i] = s.cmd
-        rec.r_fc[i] = s.fault_count
-        rec.r_st[i] = s.status
-    u = _uint(rec.cmd.dtype)
+    n, nx, nu = rb.n, rec.nx, rec.cmd.shape[1]
+    nv = rec.v.shape[1]
     sv = rec.state[:nb]
-    cx = sv["x"][:, :, :rec.nx].transpose(0, 2, 1)
+    cx = sv["x"][:, :, :nx]                      # (nb, N, nx) views of the C's records
+    ccmd, cfc, cst = sv["cmd"], sv["fault_count"], sv["status"]
+    per = max(1, REPLAY_LANES // max(1, n))
+    interp = rb.interp
+    for i0 in range(0, nb, per):
+        i1 = min(nb, i0 + per)
+        m = i1 - i0
+        px = np.empty((nx, m, n), dtype=rec.cmd.dtype)
+        pc = np.empty((nu, m, n), dtype=rec.cmd.dtype)
+        pf = np.empty((m, n), dtype=np.uint32)
+        ps = np.empty((m, n), dtype=np.uint8)
+        j0 = i0
+        if i0 == 0:                              # the block's first step: the reference's
+            px[:, 0], pc[:, 0], pf[0], ps[0] = rb.s.x, rb.s.cmd, rb.s.fault_count, rb.s.status
+            j0 = 1
+        if i1 > j0:                              # then the C's states after the step before
+            px[:, j0 - i0:] = cx[j0 - 1:i1 - 1].transpose(2, 0, 1)
+            pc[:, j0 - i0:] = ccmd[j0 - 1:i1 - 1].transpose(2, 0, 1)
+            pf[j0 - i0:] = cfc[j0 - 1:i1 - 1]
+            ps[j0 - i0:] = cst[j0 - 1:i1 - 1]
+        v = np.ascontiguousarray(rec.v[i0:i1].transpose(1, 0, 2))
+        if tamper is not None:
+            for i in range(i0, i1):
+                vi = v[:, i - i0, :]
+                tamper(k0 + i, "ref", vi, rb)
+        st = BatchState(px.reshape(nx, m * n), pc.reshape(nu, m * n), pf.reshape(m * n),
+                        ps.reshape(m * n))
+        cmd = interp.step(st, v.reshape(nv, m * n))
+        rec.r_cmd[i0:i1] = cmd.reshape(nu, m, n).transpose(1, 0, 2)
+        rec.r_x[i0:i1] = st.x.reshape(nx, m, n).transpose(1, 0, 2)
+        rec.r_scmd[i0:i1] = st.cmd.reshape(nu, m, n).transpose(1, 0, 2)
+        rec.r_fc[i0:i1] = st.fault_count.reshape(m, n)
+        rec.r_st[i0:i1] = st.status.reshape(m, n)
+    if nb:
+        rb.s = BatchState(rec.r_x[nb - 1].copy(), rec.r_scmd[nb - 1].copy(),
+                          rec.r_fc[nb - 1].copy(), rec.r_st[nb - 1].copy())
+    u = _uint(rec.cmd.dtype)
+    cxt = cx.transpose(0, 2, 1)
     equal = (np.array_equal(rec.cmd[:nb].view(u), rec.r_cmd[:nb].view(u))
-             and np.array_equal(cx.view(u), rec.r_x[:nb].view(u))
-             and np.array_equal(sv["cmd"].transpose(0, 2, 1).view(u), rec.r_scmd[:nb].view(u))
-             and np.array_equal(sv["fault_count"], rec.r_fc[:nb])
-             and np.array_equal(sv["status"], rec.r_st[:nb]))
+             and np.array_equal(cxt.view(u), rec.r_x[:nb].view(u))
+             and np.array_equal(ccmd.transpose(0, 2, 1).view(u), rec.r_scmd[:nb].view(u))
+             and np.array_equal(cfc, rec.r_fc[:nb])
+             and np.array_equal(cst, rec.r_st[:nb]))
     if equal:
         return
     for i in range(nb):   # locate: the step-by-step check, in step order

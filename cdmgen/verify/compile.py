@@ -63,7 +63,7 @@ def batch_cdef(name: str) -> str:
             f"void {name}_batch_affine(size_t n, int rows, int k, const double *m, "
             f"size_t lane_stride, const double *z, double *out);\n"
             f"int {name}_batch_run({s} *s, size_t n, int steps, int np_, int mp, int rows, "
-            f"const double *out_m, size_t out_stride, const double *upd_m, size_t upd_stride, "
+            f"const double *out_m, size_t out_tile, const double *upd_m, size_t upd_tile, "
             f"double *z, double *pending, const int *u_index, const int *meas_pos, int nrec, "
             f"const int *rec_pos, const double *ref, size_t ref_groups, const double *dist, "
             f"size_t dist_groups, {r} *v_rec, {r} *cmd_rec, {s} *s_rec, double *y_rec, "
@@ -127,7 +127,7 @@ def load(src_dir: Path, name: str, work: Path, opt: tuple[str, ...] = ("-O2",)) 
     compile_object(src_dir / f"{name}.c", obj, opt)
     batch_obj = work / f"{name}_batch.o"
     compile_object(c_runtime_dir() / "batch_driver.c", batch_obj,
-                   (*opt, *batch_flags(src_dir, name)))
+                   (*opt, "-O3", *batch_flags(src_dir, name)))
     modname = f"_cdmgen_{name}_{uuid.uuid4().hex[:12]}"
     ffi = cffi.FFI()
     ffi.cdef((src_dir / f"{name}_cdef.h").read_text() + batch_cdef(name))
