@@ -2,9 +2,10 @@
 
 The figures are those ``cdmgen verify`` prints (:func:`cdmgen.verify.fault_figures` on the
 scenarios of :func:`cdmgen.verify.scenarios.build_scenarios`), computed with the reference
-interpreter of the IR (:class:`cdmgen.verify.loop.RefController`: the generated step's
-arithmetic in the configured type, which verify checks bit for bit against the C), so a
-report needs no compiler:
+interpreter of the IR (:class:`cdmgen.verify.loop.RefController` and its batch,
+:func:`cdmgen.verify.batch.run_scenarios`, whose lanes are bit for bit its runs: the
+generated step's arithmetic in the configured type, which verify checks bit for bit against
+the C), so a report needs no compiler:
 
 - *sensor dropout*: the nominal run with the tracked measurement NaN for 0.5 s from 25 s:
   the largest deviation from the nominal run [tracked output unit] and the time after the
@@ -16,14 +17,15 @@ report needs no compiler:
 - *sample-time jitter*: the sampled-data loop with the controller run every 0.8 T, T and
   1.2 T (spectral radius, least damping).
 
-:func:`stuck_runs` also re-runs the stuck actuator for a duration both controllers can be
-compared over (the figure): with and without anti-windup.
+:func:`stuck_runs` gives the stuck actuator for a duration both controllers can be compared
+over (the figure), with and without anti-windup: lanes of the bisection's batches.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,7 +115,8 @@ def _run(res: BuildResult, ir: ControllerIR, sc: Scenario) -> Trace:
                     res.config.discretization.computation_delay)
 
 
-def stuck_runs(res: BuildResult, sc: Scenario, seconds: float) -> StuckRun:
+def stuck_runs(res: BuildResult, sc: Scenario, seconds: float,
+               runs: dict[str, Any] | None = None) -> StuckRun:
     """The stuck-actuator scenario for ``seconds`` stuck, with and without anti-windup.
 
     Parameters
@@ -124,6 +127,9 @@ def stuck_runs(res: BuildResult, sc: Scenario, seconds: float) -> StuckRun:
         Verify's stuck-actuator scenario (its start and stuck value are kept).
     seconds : float
         How long the actuator stays stuck [s].
+    runs : dict, optional
+        What :func:`cdmgen.verify.fault_figures` ran (its ``runs``): a candidate stuck time
+        found there is not run again.
 
     Returns
     -------
@@ -136,8 +142,12 @@ def stuck_runs(res: BuildResult, sc: Scenario, seconds: float) -> StuckRun:
     trial = replace(sc, stuck={k: {0: value} for k in range(k0, k0 + steps)},
                     window=(k0, k0 + steps))
     iy = res.design.plant.outputs.index(tracked_output(res))
-    aw = _run(res, res.ir, trial)
-    no = _run(res, without_anti_windup(res.ir), trial)
+    got = runs or {}
+    aw = got.get("aw_trials", {}).get(steps)
+    no = got.get("no_aw_trials", {}).get(steps)
+    if aw is None or no is None:
+        aw = _run(res, res.ir, trial)
+        no = _run(res, without_anti_windup(res.ir), trial)
     tt = np.asarray(np.arange(sc.steps) * t, dtype=float)
     return StuckRun(tt, np.array(trial.ref[:, 0]), np.array(aw.y[:, iy]),
                     np.array(no.y[:, iy]), np.array(aw.cmd_values[:, 0]),
@@ -147,6 +157,11 @@ def stuck_runs(res: BuildResult, sc: Scenario, seconds: float) -> StuckRun:
 
 def faults(v: Variant, with_runs: bool = False) -> Faults:
     """Verify's fault figures and jitter study of a variant, by the reference interpreter.
+
+    The nominal, dropout and stuck scenarios run the scalar interpreter; the stuck
+    actuator's candidate stuck times run as two batches, with and without anti-windup
+    (:func:`cdmgen.verify.fault_figures`: one lane per run, each lane bit for bit the
+    scalar run), and the figure's runs are among those.
 
     Parameters
     ----------
@@ -170,14 +185,19 @@ def faults(v: Variant, with_runs: bool = False) -> Faults:
     notes = [n for n in skipped if "dropout" in n or "stuck" in n]
     by_kind = {sc.kind: sc for sc in scenarios if sc.kind}
     nominal = next((sc for sc in scenarios if sc.name == NOMINAL), None)
+    # single runs: the scalar interpreter (a batch step costs more than a scalar one)
+    ran = {sc.name: _run(res, res.ir, sc) for sc in (
+        (nominal if "dropout" in by_kind else None), by_kind.get("dropout"),
+        by_kind.get("stuck")) if sc is not None}
     if nominal is not None and "dropout" in by_kind:
-        traces[NOMINAL] = _run(res, res.ir, nominal)
+        traces[NOMINAL] = ran[NOMINAL]
+    stuck_store: dict[str, Any] = {}
     for kind in ("dropout", "stuck"):
         sc = by_kind.get(kind)
         if sc is None:
             continue
-        tr = _run(res, res.ir, sc)
-        figs.update(fault_figures(res, sc, tr, traces, u_idx, y_idx, delay))
+        figs.update(fault_figures(res, sc, ran[sc.name], traces, u_idx, y_idx, delay,
+                                  stuck_store if kind == "stuck" else None))
     stuck = None
     if with_runs and "stuck" in by_kind:
         sc = by_kind["stuck"]
@@ -185,7 +205,7 @@ def faults(v: Variant, with_runs: bool = False) -> Faults:
         seconds = (k1 - k0) * res.ir.sample_time
         if math.isinf(figs.get("release_recovery_s", 0.0)):
             seconds = max(figs.get("recoverable_s", 0.0), 0.25)
-        stuck = stuck_runs(res, sc, seconds)
+        stuck = stuck_runs(res, sc, seconds, stuck_store)
     return Faults(figs, jitter_study(res), tuple(notes), stuck)
 
 

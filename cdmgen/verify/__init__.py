@@ -12,6 +12,7 @@ import math
 import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +25,7 @@ from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
 from .coupled import CoupledCheck, coupled_check, format_coupled
-from .loop import RefController, Scenario, Trace, simulate
+from .loop import Scenario, Trace
 from .oracle import OracleResult, check_oracle, not_checked
 from .scenarios import (
     STUCK_RESOLUTION,
@@ -353,13 +354,22 @@ def jitter_study(res: BuildResult, factors: tuple[float, ...] = JITTER_FACTORS
 
 
 def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, Trace],
-                  u_idx: list[int], y_idx: list[int], delay: bool) -> dict[str, float]:
+                  u_idx: list[int], y_idx: list[int], delay: bool,
+                  runs: dict[str, Any] | None = None) -> dict[str, float]:
     """Measured outcome of a fault scenario (the C's run).
 
     Dropout: the largest deviation of the tracked output from the nominal run and the time
     after the dropout until it is back within 2 % of the doublet amplitude; stuck actuator:
     the largest tracking error after release and its recovery time, with anti-windup and
     with the same controller without it (the reference interpreter, limits kept).
+
+    The reference runs of a stuck actuator are two batches (:func:`cdmgen.verify.batch.
+    run_scenarios`, one lane per run): without anti-windup, the scenario and every
+    candidate stuck time of :func:`stuck_trials`; with it, the candidates (only when one
+    of the two is not recovered from the configured time). ``runs``, when given, receives
+    them: ``"no_aw"`` (the scenario's trace without anti-windup), ``"step"`` (candidate
+    stuck times are multiples of this many steps), ``"aw_trials"`` and
+    ``"no_aw_trials"`` (stuck steps -> trace; the first only when it ran).
     """
     t = res.ir.sample_time
     iy = res.design.plant.outputs.index(tracked_output(res))
@@ -382,18 +392,63 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
             replace(c, aw_gain=None) for c in res.ir.commands), selftest_inputs=(),
             selftest_outputs=(), selftest_states=(), selftest_fresh=(), constants=(),
             _hash="")
-        tr0 = simulate(RefController(ir0), ir0, sc, u_idx, y_idx, t, delay)
+        step, trials = stuck_trials(sc, t, STUCK_RESOLUTION * res.config.verify.doublet.width)
+        # the scenario without anti-windup rides in the batch of its candidate stuck times
+        got = run_scenarios(None, ir0, [sc, *trials], u_idx, y_idx, t, delay)
+        tr0 = got[0][0]
+        no_aw = {m * step: g[0] for m, g in enumerate(got[1:])}
         err0 = tr0.y[:, iy] - sc.ref[:, 0]
         figs["release_error_no_aw"] = float(np.max(np.abs(err0[k1:])))
         figs["release_recovery_no_aw_s"] = recovery_time(err0, k1, band, t)
+        aw: dict[int, Trace] = {}
         if math.isinf(figs["release_recovery_s"]) or math.isinf(
                 figs["release_recovery_no_aw_s"]):
-            step = STUCK_RESOLUTION * res.config.verify.doublet.width
-            figs["recoverable_s"] = longest_recoverable(res.ir, sc, u_idx, y_idx, delay, iy,
-                                                        band, step)
-            figs["recoverable_no_aw_s"] = longest_recoverable(ir0, sc, u_idx, y_idx, delay,
-                                                              iy, band, step)
+            aw = {m * step: g[0] for m, g in enumerate(
+                run_scenarios(None, res.ir, trials, u_idx, y_idx, t, delay))}
+            figs["recoverable_s"] = _longest(trials, list(aw.values()), step, iy, band, t)
+            figs["recoverable_no_aw_s"] = _longest(trials, list(no_aw.values()), step, iy,
+                                                   band, t)
+        if runs is not None:
+            runs.update({"no_aw": tr0, "step": step, "aw_trials": aw, "no_aw_trials": no_aw})
     return figs
+
+
+def stuck_trials(sc: Scenario, t: float, resolution: float = 0.25
+                 ) -> tuple[int, list[Scenario]]:
+    """The candidate stuck times of a stuck-actuator scenario (same start and value).
+
+    Returns
+    -------
+    (int, list of Scenario)
+        ``step``: the candidates are stuck for ``m * step`` steps, m = 0, 1, ..., up to the
+        scenario's own stuck time (rounded down); and the candidate scenarios, in that order.
+    """
+    k0, k1 = sc.window
+    (value,) = sc.stuck[k0].values()
+    step = max(1, round(resolution / t))
+    hi = (k1 - k0) // step
+    return step, [replace(sc, stuck={k: {0: value} for k in range(k0, k0 + m * step)},
+                          window=(k0, k0 + m * step)) for m in range(hi + 1)]
+
+
+def _longest(trials: list[Scenario], traces: list[Trace], step: int, iy: int, band: float,
+             t: float) -> float:
+    """Bisection over the candidates' runs: the longest stuck time [s] recovered from."""
+    table = {}
+    for m, (trial, tr) in enumerate(zip(trials, traces, strict=True)):
+        err = tr.y[:, iy] - trial.ref[:, 0]
+        table[m * step] = bool(np.all(np.isfinite(err))) and math.isfinite(
+            recovery_time(err, trial.window[1], band, t))
+    lo, hi = 0, len(trials) - 1     # in units of `step`
+    if table[hi * step]:
+        return hi * step * t
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if table[mid * step]:
+            lo = mid
+        else:
+            hi = mid
+    return lo * step * t
 
 
 def longest_recoverable(ir: ControllerIR, sc: Scenario, u_idx: list[int], y_idx: list[int],
@@ -405,33 +460,10 @@ def longest_recoverable(ir: ControllerIR, sc: Scenario, u_idx: list[int], y_idx:
     interpreter; 0 when even ``resolution`` seconds stuck is not recovered.
     """
     t = ir.sample_time
-    k0, k1 = sc.window
-    (value,) = sc.stuck[k0].values()
-
-    step = max(1, round(resolution / t))
-    lo, hi = 0, (k1 - k0) // step  # in units of `step`
     # every candidate duration at once, one batch lane each; the bisection then reads them
-    trials = [replace(sc, stuck={k: {0: value} for k in range(k0, k0 + m * step)},
-                      window=(k0, k0 + m * step)) for m in range(hi + 1)]
+    step, trials = stuck_trials(sc, t, resolution)
     runs = run_scenarios(None, ir, trials, u_idx, y_idx, t, delay)
-    table = {}
-    for m, (trial, (tr, _cmp)) in enumerate(zip(trials, runs, strict=True)):
-        err = tr.y[:, iy] - trial.ref[:, 0]
-        table[m * step] = bool(np.all(np.isfinite(err))) and math.isfinite(
-            recovery_time(err, k0 + m * step, band, t))
-
-    def recovers(steps: int) -> bool:
-        return table[steps]
-
-    if recovers(hi * step):
-        return hi * step * t
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if recovers(mid * step):
-            lo = mid
-        else:
-            hi = mid
-    return lo * step * t
+    return _longest(trials, [tr for tr, _cmp in runs], step, iy, band, t)
 
 
 def _secs(x: float) -> str:
