@@ -1,8 +1,8 @@
 """Faults in flight for the report: verify's fault scenarios and jitter study, no C needed.
 
 The figures are those ``cdmgen verify`` prints (:func:`cdmgen.verify.fault_figures` on the
-scenarios of :func:`cdmgen.verify.scenarios.build_scenarios`), computed with the reference
-interpreter of the IR (:class:`cdmgen.verify.loop.RefController` and its batch,
+nominal and fault scenarios of :func:`cdmgen.verify.scenarios.build_scenarios`), computed with
+the reference interpreter of the IR (:class:`cdmgen.verify.loop.RefController` and its batch,
 :func:`cdmgen.verify.batch.run_scenarios`, whose lanes are bit for bit its runs: the
 generated step's arithmetic in the configured type, which verify checks bit for bit against
 the C), so a report needs no compiler:
@@ -34,7 +34,7 @@ from ..build import BuildResult, plant_indices
 from ..codegen.ir import ControllerIR
 from ..verify import JitterPoint, fault_figures, jitter_study
 from ..verify.loop import RefController, Scenario, Trace, simulate
-from ..verify.scenarios import build_scenarios, tracked_output
+from ..verify.scenarios import fault_scenarios, nominal_inputs, tracked_output
 from .variants import Variant
 
 Array = NDArray[np.float64]
@@ -177,7 +177,13 @@ def faults(v: Variant, with_runs: bool = False) -> Faults:
     Faults
     """
     res = v.build
-    scenarios, skipped = build_scenarios(res)
+    # verify's nominal and fault scenarios, as build_scenarios makes them (the others, and
+    # the float64 runs that size the saturation step, are not needed here)
+    plant = res.design.plant.matrices()
+    ref, dist = nominal_inputs(res)
+    skipped: list[str] = []
+    scenarios = [Scenario(NOMINAL, plant, ref, dist),
+                 *fault_scenarios(res, plant, ref, dist, skipped)]
     u_idx, y_idx = plant_indices(res.design, res.controller)
     delay = res.config.discretization.computation_delay
     traces: dict[str, Trace] = {}

@@ -102,7 +102,7 @@ def block_steps(cb: CBatch, reference: bool, limit: int) -> int:
 
 #: Lane-steps the reference evaluates per numpy pass of :func:`replay` (its arrays stay in
 #: the cache).
-REPLAY_LANES = 1 << 16
+REPLAY_LANES = 20_000
 
 
 def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
