@@ -13,7 +13,8 @@ For r50_hover_lon, r50_lqr and the largest bundled controller (r50_hover_lat), i
   (``dynamics``/``output`` with the limits, from ``bench/bench.py``).
 
 Then ``cdmgen report CONFIG --monte-carlo N --no-compare`` against python-control's
-``forced_response`` for the same N plants' nominal responses, side by side. Not a test:
+``forced_response`` for the same N plants' nominal responses (the doublet + impulse run of the
+report's length, not ``--steps``), side by side. Not a test:
 
     .venv/bin/python bench/bench_batch.py [-n 10000] [--steps 6000] [--pc-plants 500]
 """
@@ -128,6 +129,14 @@ def forced_response_rate(res: BuildResult, a: Any, b: Any, steps: int) -> tuple[
     return a.shape[0] * w.shape[1] / dt, dt / a.shape[0]
 
 
+def _children_cpu() -> float:
+    """User + system CPU time of the finished child processes [s]."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return float(ru.ru_utime + ru.ru_stime)
+
+
 def _load() -> str:
     """The load averages (1, 5, 15 min) and the CPU count, as ``uptime`` shows them."""
     if not hasattr(os, "getloadavg"):
@@ -184,22 +193,32 @@ def main() -> None:
     res = build(load_config(ROOT / "examples" / f"{name}.yaml"))
     a, b = mc_plants(res, args.n)
     k = min(args.pc_plants, args.n)
-    _pc, per = forced_response_rate(res, a[:k], b[:k], args.steps)
+    # the report's own responses: its scenario length, whatever --steps says
+    steps = int(inputs(load_variants(replace_compare(res))[0]).t.size)
+    _pc, per = forced_response_rate(res, a[:k], b[:k], steps)
+    _pc, per_short = forced_response_rate(res, a[:k], b[:k], min(args.steps, steps))
     with tempfile.TemporaryDirectory() as tmp:
+        cpu0 = _children_cpu()
         t0 = time.perf_counter()
         proc = subprocess.run([sys.executable, "-m", "cdmgen.cli", "report",
                                str(ROOT / "examples" / f"{name}.yaml"), "--monte-carlo",
                                str(args.n), "--no-compare", "--no-progress", "-o",
                                str(Path(tmp) / "rep")], capture_output=True, text=True)
         dt = time.perf_counter() - t0
+        cpu = _children_cpu() - cpu0
     line = next((ln.strip() for ln in proc.stdout.splitlines() if "C in the loop" in ln),
                 proc.stderr.strip()[-300:])
     fr = per * args.n
-    print(f"\ncdmgen report {name} --monte-carlo {args.n} --no-compare: {dt:.1f} s wall, the "
-          f"whole command (exit {proc.returncode}); python-control forced_response for the "
-          f"same {args.n:,} plants' nominal responses: {fr:.1f} s ({per * 1e3:.2f} ms per "
-          f"plant, timed on {k} of them just before); ratio {fr / dt:.1f}x (goal >= 10x: "
-          f"{'met' if fr >= 10 * dt else 'NOT met'})")
+    print(f"\ncdmgen report {name} --monte-carlo {args.n} --no-compare: {dt:.1f} s wall "
+          f"({cpu:.1f} s CPU), the whole command (exit {proc.returncode}); python-control "
+          f"forced_response for the same {args.n:,} plants' nominal responses (the doublet + "
+          f"impulse, {steps:,} samples as the report's; the report also runs each plant's "
+          f"unit step): {fr:.1f} s ({per * 1e3:.2f} ms per plant, timed on {k} of them just "
+          f"before); ratio {fr / dt:.1f}x (goal >= 10x: {'met' if fr >= 10 * dt else 'NOT met'})")
+    if min(args.steps, steps) < steps:
+        short = per_short * args.n
+        print(f"  (forced_response on {min(args.steps, steps):,} samples per plant, --steps, as "
+              f"this bench timed it before: {short:.1f} s, ratio {short / dt:.1f}x)")
     m = re.search(r"controller steps in ([0-9.]+) s", line)
     if m:
         tr = float(m.group(1))
