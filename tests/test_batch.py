@@ -351,3 +351,41 @@ def test_compiled_plant_rows_equal_the_fixed_order_sums() -> None:
         assert np.array_equal(got.view(np.uint64), want.view(np.uint64)) or (
             np.array_equal(got, want, equal_nan=True)
             and np.array_equal(np.signbit(got), np.signbit(want))), t
+
+
+def test_replay_of_a_block_reports_a_moved_record_at_its_step(r50: BuildResult,
+                                                               r50_c: CModule) -> None:
+    """The replay's passes of many steps (each from the C's recorded state before it) find a
+    record moved by one ulp inside a block at exactly that step and lane."""
+    from cdmgen.verify import block
+    from cdmgen.verify.batch import PlantMaps, _Checker
+
+    ir = r50.ir
+    scs, _ = build_scenarios(r50)
+    nominal = _short(scs[0], 600)
+    u_idx, y_idx = plant_indices(r50.design, r50.controller)
+    lanes = 7
+    plants, _inp = _mc_lanes(r50, lanes, 600)
+    rows = list(dict.fromkeys(y_idx))
+    maps = PlantMaps(plants, rows, r50_c)
+    cb = CBatch(r50_c, ir, lanes)
+    rec = block.Records.allocate(cb, True, 600)
+    nb = rec.steps
+    z = np.zeros((maps.k, lanes))
+    ys = np.zeros((nb, 0, lanes))
+    cb.run_block(maps, z, None, u_idx, list(range(len(y_idx))), [], nominal.ref[:nb, :, None],
+                 nominal.disturbance[:nb, :, None], rec.v[:nb], rec.cmd[:nb],
+                 rec.state[:nb], ys)()
+    at_x, at_cmd = nb // 2 + 1, nb - 3
+    rec.state["x"][at_x, 2, 0] = np.nextafter(rec.state["x"][at_x, 2, 0], np.float32(np.inf))
+    rec.cmd[at_cmd, 0, 5] = np.nextafter(rec.cmd[at_cmd, 0, 5], np.float32(-np.inf))
+    for per in (1, 7 * lanes, 10 ** 6):           # one step, several, the whole block a pass
+        old = block.REPLAY_LANES
+        block.REPLAY_LANES = per
+        try:
+            check = _Checker(ir, lanes)
+            block.replay(RefBatch(ir, lanes), rec, 0, nb, check)
+        finally:
+            block.REPLAY_LANES = old
+        assert [int(k) for k in check.first] == [-1, -1, at_x, -1, -1, at_cmd, -1]
+        assert check.what[2] == "x[0]" and check.what[5] == "command d_lon"
