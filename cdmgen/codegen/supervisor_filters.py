@@ -51,6 +51,37 @@ def c_mode_inputs(m: ModeIR, sup: SupervisorIR) -> list[str]:
     return out
 
 
+def c_rate_clamp(sup: SupervisorIR) -> list[str]:
+    """Statements of the rate limit's clamp (``name_clamp_``): ``a[]`` about ``prev[]``.
+
+    Per limited command, when the command in force ``prev[j]`` is finite: ``p`` is it
+    clamped to the command's limits, and ``a[j]`` (a copy of ``u[j]``) is clamped to
+    ``[p - R, p + R]``, ``bound`` set when it moved. NaN fails both comparisons: a NaN
+    command is not moved.
+    """
+    real = f"{sup.name}_real_t"
+    lims = sup.modes[0].controller.commands
+    out = []
+    for j, d in sup.rate_limits:
+        c = lims[j]
+        k = c_const(d, sup)  # type: ignore[arg-type]
+        out.append(f"if ({sup.name}_finite_(prev[{j}])) {{  /* {c.name}: at most {d:.9g} "
+                   "per step */")
+        out.append(f"    {real} p = prev[{j}];")
+        if c.low is not None and c.high is not None:
+            hi, lo = (c_const(c.high, sup), c_const(c.low, sup))  # type: ignore[arg-type]
+            out += [f"    if (p > {hi}) {{", f"        p = {hi};", "    }",
+                    f"    if (p < {lo}) {{", f"        p = {lo};", "    }"]
+        out += ["    {", f"        const {real} lo = p - {k};",
+                f"        const {real} hi = p + {k};",
+                f"        if (a[{j}] > hi) {{", f"            a[{j}] = hi;",
+                "            bound = 1;",
+                f"        }} else if (a[{j}] < lo) {{", f"            a[{j}] = lo;",
+                "            bound = 1;", "        } else {",
+                "            /* within its rate (or NaN) */", "        }", "    }", "}"]
+    return out
+
+
 def c_mode_macro(mode: ModeIR, sup: SupervisorIR) -> str:
     """The mode number's macro: ``NAME_MODE_<MODE>``."""
     return f"{sup.name.upper()}_MODE_{mode.name.upper()}"
@@ -64,4 +95,4 @@ def c_transition_comment(t: TransitionIR, sup: SupervisorIR) -> str:
 
 
 SUPERVISOR_FILTERS = {f.__name__: f for f in (c_guard, c_mode_inputs, c_mode_macro,
-                                              c_transition_comment)}
+                                              c_rate_clamp, c_transition_comment)}

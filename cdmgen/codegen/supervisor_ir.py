@@ -22,6 +22,18 @@ Step semantics (shared by the reference and the C):
    is the supervisor's, its status bits are or-ed into the supervisor's. Inactive
    controllers idle: their state is untouched until a switch resets them.
 
+4. Rate limit (optional, ``rate_limit``): in its window (the step of a switch, the fall to
+   the safe mode included, and the ``steps - 1`` steps after it; every step for
+   ``always``), each limited command is clamped to ``[prev - R, prev + R]`` (``prev`` the
+   command in force before the step, ``R`` its largest move per step, both in the target
+   type, the bounds rounded as the type rounds them) when ``prev`` is finite. When a command
+   was moved, status bit 128 (rate limited) is set and the active controller is told the
+   applied command: it is reset (``name_reset`` of the mode) to hold the applied commands
+   with this step's inputs and stepped again on them (so its integrators hold what the
+   actuators got: no windup), the result clamped again; the applied command becomes the
+   controller's command in force. When that reset is refused, the controller keeps the
+   state of its step and only its command in force is the applied one.
+
 Guards: ``above`` is ``v_i > threshold``, ``below`` ``v_i < threshold`` (both false for NaN),
 ``nonfinite`` is ``!(-MAX <= v_i <= MAX)``, ``finite`` its negation. Thresholds are on the
 signal as the supervisor receives it (absolute, not a deviation from a trim).
@@ -41,6 +53,7 @@ from .ir import ABI_VERSION, ControllerIR, canonical_json, content_sha256, round
 STATUS_SWITCHED = 16
 STATUS_INVALID_MODE = 32
 STATUS_SWITCH_REFUSED = 64
+STATUS_RATE_LIMITED = 128
 GUARD_KINDS = ("above", "below", "nonfinite", "finite")
 
 
@@ -103,6 +116,29 @@ class TransitionIR:
 
 
 @dataclass(frozen=True)
+class RateLimitIR:
+    """The command rate limit after a switch (step semantics 4 of the module docstring).
+
+    Attributes
+    ----------
+    steps : int
+        The window in steps, the switch step included (1 to 65535); 0: every step.
+    commands : tuple of int
+        Indices of the limited commands in ``cmd[]``, ascending.
+    deltas : tuple of float
+        Per limited command: its largest move per step [command units], the configured rate
+        times the sample time rounded to the target type.
+    rates : tuple of float
+        Per limited command: the configured rate [command units per second].
+    """
+
+    steps: int
+    commands: tuple[int, ...]
+    deltas: tuple[float, ...]
+    rates: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class SupervisorIR:
     """The frozen supervisor IR (see the module docstring for the step's semantics).
 
@@ -120,6 +156,9 @@ class SupervisorIR:
         In counter order (the config's list).
     initial, safe : int
         Mode numbers.
+    rate_limit : RateLimitIR or None
+        The optional command rate limit (None: none; it is then absent from the JSON and
+        the hash).
     selftest_inputs : tuple of tuple of float
         Known-answer input vectors ``[ref; meas]``.
     selftest_outputs : tuple of tuple of float
@@ -146,6 +185,7 @@ class SupervisorIR:
     transitions: tuple[TransitionIR, ...]
     initial: int
     safe: int
+    rate_limit: RateLimitIR | None = None
     selftest_inputs: tuple[tuple[float, ...], ...] = ()
     selftest_outputs: tuple[tuple[float, ...], ...] = ()
     selftest_modes: tuple[int, ...] = ()
@@ -195,6 +235,17 @@ class SupervisorIR:
         return len(self.transitions)
 
     @property
+    def rate_window(self) -> bool:
+        """Whether the state holds the rate limit's window counter (``rate_steps``)."""
+        return self.rate_limit is not None and self.rate_limit.steps > 0
+
+    @property
+    def rate_limits(self) -> tuple[tuple[int, float], ...]:
+        """Per limited command: its index in ``cmd[]`` and its largest move per step."""
+        rl = self.rate_limit
+        return () if rl is None else tuple(zip(rl.commands, rl.deltas, strict=True))
+
+    @property
     def input_names(self) -> tuple[str, ...]:
         """Names of ``v = [ref; meas]``."""
         return self.ref_names + self.meas_names
@@ -229,8 +280,15 @@ class SupervisorIR:
 
     # ------------------------------------------------------------------ serialisation
     def to_json(self) -> dict[str, Any]:
-        """Plain, canonical data (floats as exact hex strings), without the hash."""
-        return canonical_json(self)
+        """Plain, canonical data (floats as exact hex strings), without the hash.
+
+        A supervisor without a rate limit has no ``rate_limit`` key (its hash is the one it
+        had before the rate limit existed).
+        """
+        out = canonical_json(self)
+        if self.rate_limit is None:
+            del out["rate_limit"]
+        return out
 
     @property
     def sha256(self) -> str:
@@ -247,7 +305,10 @@ class SupervisorIR:
 
 
 def constant_table(ir: SupervisorIR) -> tuple[float, ...]:
-    """The supervisor's ``static const`` table: thresholds, then trim offsets (first use)."""
+    """The supervisor's ``static const`` table: thresholds, trims, rate limits (first use).
+
+    The rate limit's entries: each limited command's move per step, then its limits.
+    """
     seen: dict[float, None] = {}
     for t in ir.transitions:
         if t.threshold is not None:
@@ -256,6 +317,13 @@ def constant_table(ir: SupervisorIR) -> tuple[float, ...]:
         for off in m.offsets:
             if off != 0.0:
                 seen.setdefault(off, None)
+    lims = ir.modes[0].controller.commands if ir.modes else ()
+    for j, d in ir.rate_limits:
+        seen.setdefault(d, None)
+        lo, hi = (lims[j].low, lims[j].high) if j < len(lims) else (None, None)
+        if lo is not None and hi is not None:
+            seen.setdefault(lo, None)
+            seen.setdefault(hi, None)
     return tuple(seen)
 
 
@@ -303,6 +371,18 @@ def validate(ir: SupervisorIR) -> None:
     for i in (ir.initial, ir.safe):
         if not 0 <= i < len(ir.modes):
             raise ValueError("initial and safe are mode numbers")
+    rl = ir.rate_limit
+    if rl is not None:
+        if not 0 <= rl.steps <= 65535:
+            raise ValueError("rate limit: steps between 0 (always) and 65535")
+        if not rl.commands or list(rl.commands) != sorted(set(rl.commands)) or not all(
+                0 <= j < ir.nu for j in rl.commands):
+            raise ValueError("rate limit: command indices ascending, each once")
+        if len(rl.deltas) != len(rl.commands) or len(rl.rates) != len(rl.commands):
+            raise ValueError("rate limit: one move per step and one rate per command")
+        for d in rl.deltas:
+            if not (np.isfinite(d) and d > 0.0) or round_to(d, ir.dtype) != d:
+                raise ValueError(f"rate limit: move per step {d!r}")
     n_st = len(ir.selftest_inputs)
     if (len(ir.selftest_outputs), len(ir.selftest_modes), len(ir.selftest_corrupt)) != \
             (n_st, n_st, n_st):

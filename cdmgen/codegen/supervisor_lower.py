@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 
 from ..config.core import BuiltinPlant, Config, StateSpacePlant
-from ..config.supervisor import SupervisorSpec, TransitionSpec
+from ..config.supervisor import RateLimitSpec, SupervisorSpec, TransitionSpec
 from ..errors import DesignError
 from .ir import ControllerIR, round_to
 from .lower import _bare_name
-from .supervisor_ir import ModeIR, SupervisorIR, TransitionIR
+from .supervisor_ir import STATUS_RATE_LIMITED, ModeIR, RateLimitIR, SupervisorIR, TransitionIR
 from .supervisor_ref import SupervisorReference
 
 SELFTEST_SEED = 20261216
@@ -86,12 +86,44 @@ def lower_supervisor(cfg: Config, controllers: Sequence[ControllerIR],
         modes.append(ModeIR(m.name, m.condition, c, tuple(names.index(n) for n in
                                                           c.input_names), tuple(offsets)))
     transitions = tuple(_transition(t, sup, names, dtype) for t in sup.transitions)
+    rate = None if sup.rate_limit is None else _rate_limit(
+        sup.rate_limit, cmd_names, controllers[0].sample_time, dtype)
     ir = SupervisorIR(name=cfg.name, dtype=dtype, sample_time=controllers[0].sample_time,
                       ref_names=ref_names, meas_names=meas_names, cmd_names=cmd_names,
                       modes=tuple(modes), transitions=transitions,
                       initial=sup.mode_index(sup.initial), safe=sup.mode_index(sup.safe),
-                      banner=banner, source=_bare_name(cfg.source.name), warning=warning)
+                      rate_limit=rate, banner=banner, source=_bare_name(cfg.source.name),
+                      warning=warning)
     return with_selftest(ir)
+
+
+def _rate_limit(rl: RateLimitSpec, cmd_names: tuple[str, ...], ts: float, dtype: str
+                ) -> RateLimitIR:
+    """The rate limit in the IR: per limited command (in ``cmd[]`` order) its move per step.
+
+    A rate [command units per second] times the sample time [s], rounded to the target
+    type: the largest move of the applied command in one step.
+
+    Raises
+    ------
+    DesignError
+        A rate on a command the modes do not drive, or one whose move per step the target
+        type rounds to 0 (located at its key).
+    """
+    per: dict[int, tuple[float, float]] = {}
+    for name, rate in rl.rates:
+        key = f"{rl.key}.rates.{name}"
+        if name not in cmd_names:
+            raise DesignError(f"{name!r} is not a command of the supervisor "
+                              f"({', '.join(cmd_names)})", key)
+        d = round_to(rate * ts, dtype)
+        if not d > 0.0:
+            raise DesignError(f"a rate of {rate:g} per second moves the command by {rate * ts:g} "
+                              f"per step ({ts:g} s), 0 in {dtype}: give a larger rate", key)
+        per[cmd_names.index(name)] = (d, rate)
+    idx = tuple(sorted(per))
+    return RateLimitIR(steps=rl.steps, commands=idx, deltas=tuple(per[j][0] for j in idx),
+                       rates=tuple(per[j][1] for j in idx))
 
 
 def _transition(t: TransitionSpec, sup: SupervisorSpec, names: tuple[str, ...], dtype: str
@@ -191,6 +223,61 @@ def with_selftest(ir: SupervisorIR) -> SupervisorIR:
             run(v, False)
             if s.mode != before:
                 break
+    if ir.rate_limit is not None:
+        _rate_drive(ir, ref, s, rng, run)
     for j in range(6):
         run(rng.standard_normal(ir.nv) * 0.01, j == 2)
     return ir.with_selftest(tuple(ins), tuple(outs), tuple(modes), tuple(corrupt))
+
+
+#: the largest number of steps the self-test spends waiting for a rate limit's window to end
+RATE_WAIT_MAX = 200
+
+
+def _rate_drive(ir: SupervisorIR, ref: SupervisorReference, s: Any, rng: np.random.Generator,
+                run: Any) -> None:
+    """Self-test steps for the rate limit: bound up and down in its window, and not bound.
+
+    A switch (any transition out of the current mode, driven as above) opens the window;
+    then steps whose inputs move the commands by more than their rates (amplitudes tried
+    over the decades on a copy of the state, the smallest that moves a limited command
+    beyond its rate kept), alternating in sign, so that the clamp binds both ways; when
+    the window is at most :data:`RATE_WAIT_MAX` steps, small inputs until it ends and two
+    of the large steps outside it (the limit not applied: the commands move freely).
+    """
+    from dataclasses import replace as dc_replace
+
+    rl = ir.rate_limit
+    assert rl is not None
+    want = set(range(ir.nt))
+    k = _path(ir, s.mode, want)
+    if k is not None:
+        t = ir.transitions[k]
+        for step in range(t.dwell + 2):
+            v = rng.standard_normal(ir.nv) * 0.01
+            _drive(ir, t, v, step > 0)
+            before = s.mode
+            run(v, False)
+            if s.mode != before:
+                break
+    base = rng.standard_normal(ir.nv)
+
+    def moves(scale: float) -> bool:
+        trial = dc_replace(s, count=list(s.count), cmd=list(s.cmd),
+                           modes=[dc_replace(m, x=list(m.x), cmd=list(m.cmd)) for m in s.modes],
+                           seen=[])
+        f = np.float32 if ir.dtype == "float32" else np.float64
+        vals = [float(f(x)) for x in base * scale]
+        ref.step(trial, vals[: ir.nr], vals[ir.nr:])
+        return bool(trial.status & STATUS_RATE_LIMITED)
+
+    scale = next((10.0 ** e for e in range(-3, 4) if moves(10.0 ** e)), 1.0)
+    for j in range(min(rl.steps, 6) if rl.steps else 6):
+        run(base * scale * (1.0 if j % 2 == 0 else -1.0), False)
+    if 0 < rl.steps <= RATE_WAIT_MAX:
+        for _ in range(2 * RATE_WAIT_MAX):
+            if s.rate == 0:
+                break
+            run(rng.standard_normal(ir.nv) * 0.01, False)
+        for j in range(2):
+            run(base * scale * (1.0 if j % 2 == 0 else -1.0), False)

@@ -17,6 +17,7 @@ import numpy as np
 from .reference import Reference, State
 from .supervisor_ir import (
     STATUS_INVALID_MODE,
+    STATUS_RATE_LIMITED,
     STATUS_SWITCH_REFUSED,
     STATUS_SWITCHED,
     SupervisorIR,
@@ -37,6 +38,12 @@ class SupState:
     seen: list[list[bool]] = field(default_factory=list)
     #: per step: the transition taken (its index), or -1
     taken: int = -1
+    #: steps left of the rate limit's window (``rate_steps``; 0 without a window)
+    rate: int = 0
+
+
+def _real_or_none(real: Any, v: float | None) -> Any:
+    return None if v is None else real(v)
 
 
 class SupervisorReference:
@@ -56,6 +63,10 @@ class SupervisorReference:
         self._thr = [None if t.threshold is None else r(t.threshold) for t in ir.transitions]
         self._off = [[r(o) for o in m.offsets] for m in ir.modes]
         self._schedule = ir.schedule
+        lims = ir.modes[0].controller.commands
+        #: per rate-limited command: index, move per step, low and high limit (or None)
+        self._rate = [(j, r(d), _real_or_none(r, lims[j].low), _real_or_none(r, lims[j].high))
+                      for j, d in ir.rate_limits]
 
     def init(self) -> SupState:
         """``name_init``: every controller initialised, the initial mode, counters zero."""
@@ -86,6 +97,59 @@ class SupervisorReference:
         fin = self.refs[0].finite(x)
         return fin if t.kind == "finite" else not fin
 
+    def rate_clamp(self, prev: Sequence[Any], u: Sequence[Any]) -> tuple[list[Any], bool]:
+        """The rate limit's clamp of commands ``u`` about the command in force ``prev``.
+
+        Per limited command with ``prev`` finite: ``p`` is ``prev`` clamped to the command's
+        limits, the command clamped to ``[p - R, p + R]`` (rounded to the target type).
+        Returns the commands and whether one was moved (NaN commands are not moved).
+        """
+        a = list(u)
+        bound = False
+        with np.errstate(all="ignore"):
+            for j, d, lo_lim, hi_lim in self._rate:
+                p = prev[j]
+                if not self.refs[0].finite(p):
+                    continue
+                if hi_lim is not None and p > hi_lim:
+                    p = hi_lim
+                if lo_lim is not None and p < lo_lim:
+                    p = lo_lim
+                lo = p - d
+                hi = p + d
+                if a[j] > hi:
+                    a[j] = hi
+                    bound = True
+                elif a[j] < lo:
+                    a[j] = lo
+                    bound = True
+        return a, bound
+
+    def rate_active(self, s: SupState) -> bool:
+        """Whether the rate limit applies in this step (its window open, or ``always``)."""
+        rl = self.ir.rate_limit
+        return rl is not None and (rl.steps == 0 or s.rate > 0)
+
+    def _limit(self, s: SupState, m: int, cmd: list[Any], rr: list[Any], yy: list[Any]
+               ) -> tuple[list[Any], int]:
+        """Step semantics 4: the applied commands and the active controller's status bits."""
+        ctl = s.modes[m].status
+        a, bound = self.rate_clamp(s.cmd, cmd)
+        if not bound:
+            return cmd, ctl
+        prev = list(s.cmd)
+        if self.refs[m].reset(s.modes[m], a, rr, yy) == 0:
+            again = self.refs[m].step(s.modes[m], rr, yy)
+            ctl = s.modes[m].status
+            a, _ = self.rate_clamp(prev, again)
+        s.modes[m].cmd = list(a)
+        return a, ctl | STATUS_RATE_LIMITED
+
+    def _open_window(self, s: SupState) -> None:
+        rl = self.ir.rate_limit
+        if rl is not None and rl.steps > 0:
+            s.rate = rl.steps
+
     def _enter(self, s: SupState, m: int, v: Sequence[Any]) -> int:
         r, y = self.mode_inputs(m, v)
         return self.refs[m].reset(s.modes[m], s.cmd, r, y)
@@ -104,6 +168,7 @@ class SupervisorReference:
             s.count = [0] * ir.nt
             if self._enter(s, ir.safe, v) != 0:
                 s.modes[ir.safe] = self.refs[ir.safe].init()
+            self._open_window(s)
         else:
             nxt = -1
             for k in self._schedule[s.mode]:
@@ -123,19 +188,27 @@ class SupervisorReference:
                     s.count = [0] * ir.nt
                     status |= STATUS_SWITCHED
                     s.taken = nxt
+                    self._open_window(s)
                 else:
                     status |= STATUS_SWITCH_REFUSED
         m = s.mode
         rr, yy = self.mode_inputs(m, v)
         cmd = self.refs[m].step(s.modes[m], rr, yy)
+        ctl = s.modes[m].status
+        if self.rate_active(s):
+            cmd, ctl = self._limit(s, m, cmd, rr, yy)
+            if s.rate > 0:
+                s.rate -= 1
         s.cmd = list(cmd)
-        s.status = status | s.modes[m].status
+        s.status = status | ctl
         return list(cmd)
 
     # ------------------------------------------------------------------ reset
     def reset(self, s: SupState, hold: Sequence[Any], ref: Sequence[Any],
               meas: Sequence[Any]) -> int:
         """``name_reset``: the active controller reset to hold ``hold``, counters zeroed.
+
+        The rate limit's window is closed (``name_reset`` is the caller's own hand-over).
 
         An invalid mode resets the safe mode's controller (and makes it the mode). Returns 0,
         or -1 with the state untouched when that controller's reset is refused.
@@ -151,4 +224,5 @@ class SupervisorReference:
         s.count = [0] * ir.nt
         s.cmd = list(s.modes[m].cmd)
         s.status = 0
+        s.rate = 0
         return 0

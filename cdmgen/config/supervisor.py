@@ -25,13 +25,16 @@ if TYPE_CHECKING:
 
 GUARD_KINDS = ("above", "below", "nonfinite", "finite")
 #: members of the generated state struct a mode's name would collide with
-RESERVED_MODE_NAMES = ("cmd", "count", "mode", "status", "fault_count", "x")
+RESERVED_MODE_NAMES = ("cmd", "count", "mode", "status", "fault_count", "x", "rate_steps")
 MAX_MODES = 16
 MAX_TRANSITIONS = 64
 MAX_DWELL = 65535  # the dwell counters are uint16_t
 MODE_KEYS = ("name", "condition", "design")
 TRANSITION_KEYS = ("from", "to", "guard", "dwell", "priority")
-SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission")
+SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission", "rate_limit")
+RATE_LIMIT_KEYS = ("steps", "rates")
+#: the largest rate [command units per second]: a step of 1e30 is no limit
+MAX_RATE = 1e30
 MISSION_KEYS = ("speed", "hover", "ramp", "cruise", "failures")
 FAILURE_KEYS = ("signal", "phase", "at", "length")
 #: the mission's phases (``failures[i].phase``)
@@ -181,6 +184,27 @@ class MissionSpec:
 
 
 @dataclass(frozen=True)
+class RateLimitSpec:
+    """``supervisor.rate_limit``: how fast the applied command may move after a switch.
+
+    Attributes
+    ----------
+    steps : int
+        The window: the switch step and the ``steps - 1`` steps after it (1 to 65535); 0
+        for ``always`` (every step).
+    rates : tuple of (str, float)
+        Per limited command: its name and its largest rate [command units per second],
+        in the order of the config (commands not named are not rate limited).
+    key : str
+        Config key (``supervisor.rate_limit``).
+    """
+
+    steps: int
+    rates: tuple[tuple[str, float], ...]
+    key: str = "supervisor.rate_limit"
+
+
+@dataclass(frozen=True)
 class ModeSpec:
     """One mode: a controller (a condition's design or the mode's own) under a name.
 
@@ -218,6 +242,8 @@ class SupervisorSpec:
         Condition names, in the order of ``conditions``.
     mission : MissionSpec
         What verify flies.
+    rate_limit : RateLimitSpec or None
+        The optional command rate limit after a switch (None: none).
     """
 
     modes: tuple[ModeSpec, ...]
@@ -226,6 +252,7 @@ class SupervisorSpec:
     safe: str
     conditions: tuple[str, ...]
     mission: MissionSpec
+    rate_limit: RateLimitSpec | None = None
 
     def mode_index(self, name: str) -> int:
         """Mode number of a mode name."""
@@ -326,7 +353,35 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         pairs.add((a, b, guard.text))
         transitions.append(t)
     return SupervisorSpec(tuple(modes), tuple(transitions), initial, safe, tuple(cond_names),
-                          _mission(sup.child("mission")))
+                          _mission(sup.child("mission")), _rate_limit(sup.child("rate_limit")))
+
+
+def _rate_limit(node: Node | None) -> RateLimitSpec | None:
+    """``supervisor.rate_limit: {steps: N | always, rates: {command: rate per second}}``."""
+    if node is None:
+        return None
+    node.mapping(RATE_LIMIT_KEYS)
+    st = node.req("steps")
+    if isinstance(st.value, str):
+        st.string(("always",))
+        steps = 0
+    else:
+        steps = st.integer(minimum=1, maximum=MAX_DWELL)
+    rn = node.req("rates")
+    if not isinstance(rn.value, dict) or not rn.value:
+        raise rn.error("must map command names to their largest rate [command units per "
+                       "second], e.g. {d_lon: 2.0}")
+    rates = []
+    for cmd in rn.value:
+        sub = rn.req(cmd)
+        why = check_c_identifier(str(cmd), "command name")
+        if why:
+            raise sub.error(why)
+        r = sub.number(positive=True)
+        if not r <= MAX_RATE:
+            raise sub.error(f"must be at most {MAX_RATE:g} ({r:g} given)")
+        rates.append((str(cmd), r))
+    return RateLimitSpec(steps, tuple(rates), node.key)
 
 
 def _guard(node: Node) -> GuardSpec:

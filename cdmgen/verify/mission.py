@@ -10,7 +10,9 @@ cmd, fault count, status) of the C equal the reference's as bit patterns. Verify
 they do not, when a transition of the config is never taken, when a guard is never seen
 both true and false in its source mode, when a switch moves the command although an exact
 hand-over exists, when a command is not finite or leaves its limits, when the plant is not
-finite, or when the mission does not end back in its initial mode, near its final speed.
+finite, when a rate-limited command moves more than its rate in the limit's window or the
+active controller's command in force is not the applied one (:mod:`cdmgen.verify.mission_rate`),
+or when the mission does not end back in its initial mode, near its final speed.
 Each mode's controller also runs today's nominal scenarios alone, on its condition's plant.
 """
 
@@ -27,6 +29,7 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import exact_reset_exists
 from ..codegen.render import render
+from ..codegen.supervisor_ir import STATUS_INVALID_MODE
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..errors import CheckFailed, ConfigError
 from .compile import CModule, load
@@ -38,6 +41,7 @@ from .mission_plant import (
     plant_family,
     speed_reference,
 )
+from .mission_rate import RateCheck, RateFigures
 from .mission_state import _describe, _float_bits, _light_copy, c_snapshot, ref_snapshot
 
 #: the mission must end within this share of the cruise speed of its final reference
@@ -126,6 +130,7 @@ class MissionResult:
     failures: tuple[str, ...]
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
+    rate_limit: RateFigures | None = None
 
     @property
     def passed(self) -> bool:
@@ -196,6 +201,7 @@ class _Run:
     taken: list[int] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
     seen: list[list[bool]] = field(default_factory=list)
+    rate: RateFigures | None = None
 
 
 def _ulps(a: float, b: float, dtype: str) -> int:
@@ -277,6 +283,8 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     run = _Run(steps=n)
     names = [mm.name for mm in ir.modes]
     prev = [f(0.0)] * ir.nu
+    rate = RateCheck(ir) if ir.rate_limit is not None else None
+    since = -1  # steps since the last switch (-1: none yet)
     for k in range(n):
         y = family.c @ x
         meas = [f(y[i]) for i in y_idx]
@@ -323,6 +331,17 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
                 run.failures.append(f"command {ir.cmd_names[j]} = {cmd_c[j]!r} at step {k} is "
                                     "not finite or outside its limits")
                 break
+        if rate is not None and ir.rate_limit is not None:
+            if st.taken >= 0 or st.status & STATUS_INVALID_MODE:
+                since = 0
+            active = ir.rate_limit.steps == 0 or 0 <= since < ir.rate_limit.steps
+            mode_c = int(s.mode)
+            known = 0 <= mode_c < len(names) and np.array_equal(
+                _float_bits(list(getattr(s, names[mode_c]).cmd), ir.dtype),
+                _float_bits(cmd_c, ir.dtype))
+            rate.observe(k, prev, cmd_c, active, int(s.status), known)
+            if since >= 0:
+                since += 1
         prev = [f(a) for a in cmd_c]
         run.y.append(y)
         run.cmd.append(cmd_c)
@@ -337,6 +356,9 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         if len(run.failures) > 20:
             break
     run.seen = [list(p) for p in st.seen]
+    if rate is not None:
+        run.rate = rate.fig
+        run.failures += rate.fig.failures
     return run
 
 
@@ -469,7 +491,7 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode))
+                         tuple(per_mode), rate_limit=run.rate)
 
 
 __all__ = ["MissionResult", "Switch", "c_snapshot", "fly", "mission_failures", "ref_snapshot",

@@ -28,6 +28,8 @@ def format_mission(r: MissionResult) -> str:
                  + ("an exact hand-over existed)" if sw.exact_possible else
                     "the held value is not reachable in the target type: the nearest value)"))
         lines.append(f"  switch at {sw.time:7.2f} s: {sw.src} -> {sw.dst} on {sw.guard}; {j}")
+    if r.rate_limit is not None:
+        lines += r.rate_limit.lines()
     for txt, n, s in zip(r.transitions, r.taken, r.seen or [(False, False)] * len(r.taken),
                          strict=False):
         how = ("both ways" if all(s) else "true only" if s[0] else "false only" if s[1]

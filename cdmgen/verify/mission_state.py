@@ -1,8 +1,8 @@
 """The supervisor's state as bits: the C struct (through cffi) and the reference's, compared.
 
-Integers (mode, status, counters, every mode's fault count and status) as they are; every
-float (the command in force, every mode's x and cmd) as its bit pattern, every NaN as one
-pattern (-1), as :func:`cdmgen.verify.loop.bits` counts them.
+Integers (mode, status, counters, the rate limit's window when it has one, every mode's
+fault count and status) as they are; every float (the command in force, every mode's x and
+cmd) as its bit pattern, every NaN as one pattern (-1), as :func:`cdmgen.verify.loop.bits` counts them.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def c_snapshot(mod: CModule, s: Any, sb: SupervisorBuild) -> tuple[tuple[int, ..
     ffi = mod.ffi
     dt = sb.ir.dtype
     f = np.float32 if dt == "float32" else np.float64
-    ints = [int(s.mode), int(s.status), *(int(c) for c in s.count[0:sb.ir.nt])]
+    ints = [int(s.mode), int(s.status), *(int(c) for c in s.count[0:sb.ir.nt]),
+            *([int(s.rate_steps)] if sb.ir.rate_window else [])]
     parts = [np.frombuffer(ffi.buffer(s.cmd), dtype=f)]
     for m in sb.ir.modes:
         ms = getattr(s, m.name)
@@ -49,7 +50,7 @@ def c_snapshot(mod: CModule, s: Any, sb: SupervisorBuild) -> tuple[tuple[int, ..
 def ref_snapshot(st: SupState, sb: SupervisorBuild) -> tuple[tuple[int, ...], Any]:
     """The same of the reference's state."""
     dt = sb.ir.dtype
-    ints = [st.mode, st.status, *st.count]
+    ints = [st.mode, st.status, *st.count, *([st.rate] if sb.ir.rate_window else [])]
     vals = [float(v) for v in st.cmd]
     for ms in st.modes:
         vals += [float(v) for v in ms.x] + [float(v) for v in ms.cmd]
@@ -61,13 +62,14 @@ def _light_copy(st: SupState) -> SupState:
     """A copy of the state deep enough for a trial reset (lists copied, values shared)."""
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
                     [State(list(m.x), list(m.cmd), m.fault_count, m.status)
-                     for m in st.modes])
+                     for m in st.modes], rate=st.rate)
 
 
 def _describe(c: tuple[tuple[int, ...], Any], r: tuple[tuple[int, ...], Any],
               sb: SupervisorBuild) -> str:
     """The names of the state fields that differ."""
-    ints = ["mode", "status", *(f"count[{k}]" for k in range(sb.ir.nt))]
+    ints = ["mode", "status", *(f"count[{k}]" for k in range(sb.ir.nt)),
+            *(["rate_steps"] if sb.ir.rate_window else [])]
     floats = [f"cmd[{j}]" for j in range(sb.ir.nu)]
     for m in sb.ir.modes:
         ints += [f"{m.name}.fault_count", f"{m.name}.status"]
