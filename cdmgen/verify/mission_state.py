@@ -2,7 +2,8 @@
 
 Integers (mode, status, counters, the rate limit's window when it has one, every mode's
 fault count and status) as they are; every float (the command in force, every mode's x and
-cmd) as its bit pattern, every NaN as one pattern (-1), as :func:`cdmgen.verify.loop.bits` counts them.
+cmd) as its bit pattern, every NaN as one pattern (-1), as
+:func:`cdmgen.verify.loop.bits` counts them.
 """
 
 from __future__ import annotations
