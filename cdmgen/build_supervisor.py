@@ -53,9 +53,38 @@ class SupervisorBuild:
         return out
 
 
+def rate_limit_text(ir: SupervisorIR) -> str:
+    """The rate limit in words (``""`` when there is none)."""
+    rl = ir.rate_limit
+    if rl is None:
+        return ""
+    window = "at every step" if rl.steps == 0 else f"in the {rl.steps} steps from each switch on"
+    per = ", ".join(f"{ir.cmd_names[j]} {r:g}/s ({d:.6g} per step)"
+                    for (j, d), r in zip(ir.rate_limits, rl.rates, strict=True))
+    return f"rate limit {window}: {per}"
+
+
+def rate_limit_manifest(ir: SupervisorIR) -> dict[str, Any]:
+    """The manifest's ``supervisor.rate_limit`` (the supervisor has one)."""
+    rl = ir.rate_limit
+    assert rl is not None
+    return {"steps": rl.steps or "always",
+            "per_second": {ir.cmd_names[j]: r for j, r in zip(rl.commands, rl.rates,
+                                                             strict=True)},
+            "per_step": {ir.cmd_names[j]: d for j, d in ir.rate_limits},
+            "status_bit": 128,
+            "note": "in its window each limited command is clamped to within its move per step "
+                    "of the command in force (that clamped to its limits, when finite); when "
+                    "a command was moved the active controller is reset to hold the applied "
+                    "commands and stepped again (its integrators hold what was applied)"}
+
+
 def supervisor_manifest(ir: SupervisorIR) -> dict[str, Any]:
-    """The manifest's ``supervisor`` object: modes in mode-number order, transitions as text."""
-    return {
+    """The manifest's ``supervisor`` object: modes in mode-number order, transitions as text.
+
+    ``rate_limit`` only when the supervisor has one.
+    """
+    out = {
         "modes": [m.name for m in ir.modes],
         "conditions": {m.name: m.condition for m in ir.modes},
         "controllers": {m.name: m.controller.name for m in ir.modes},
@@ -72,6 +101,9 @@ def supervisor_manifest(ir: SupervisorIR) -> dict[str, Any]:
                 "each mode's controller is fed them minus its condition's trim; a switch resets "
                 "the incoming controller to hold the command in force",
     }
+    if ir.rate_limit is not None:
+        out["rate_limit"] = rate_limit_manifest(ir)
+    return out
 
 
 def _manifest(ir: SupervisorIR, modes: tuple[BuildResult, ...], files: dict[str, str],
@@ -129,6 +161,12 @@ def _banner(cfg: Config, modes: tuple[BuildResult, ...]) -> tuple[str, ...]:
                      f"step{'s' if t.dwell > 1 else ''}, priority {t.priority}.")
     lines.append("Inactive controllers idle; a switch resets the incoming one to hold the "
                  "command in force (bumpless).")
+    rl = sup.rate_limit
+    if rl is not None:
+        window = ("at every step" if rl.steps == 0
+                  else f"in the {rl.steps} steps from each switch on")
+        lines.append(f"Command rate limit {window}: "
+                     + ", ".join(f"{c} {r:g}/s" for c, r in rl.rates) + ".")
     return tuple(lines)
 
 
@@ -180,4 +218,4 @@ def build_supervisor(cfg: Config) -> SupervisorBuild:
     return SupervisorBuild(cfg, modes, ir, files, tuple(warnings))
 
 
-__all__ = ["SupervisorBuild", "build_supervisor", "supervisor_manifest"]
+__all__ = ["SupervisorBuild", "build_supervisor", "rate_limit_text", "supervisor_manifest"]

@@ -100,6 +100,10 @@ def _print_supervisor_build(sb: SupervisorBuild, out: Path) -> None:
     for t in ir.transitions:
         lines.append(f"  transition {ir.modes[t.src].name} -> {ir.modes[t.dst].name}: "
                      f"{t.text}, dwell {t.dwell}, priority {t.priority}")
+    if ir.rate_limit is not None:
+        from .build_supervisor import rate_limit_text
+
+        lines.append(f"  {rate_limit_text(ir)}")
     for m in ir.modes:  # in full in manifest.json ("warnings"), as the modes' own builds print
         n = sum(1 for w in sb.warnings if w.startswith(f"mode {m.name}: "))
         if n:

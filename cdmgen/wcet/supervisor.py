@@ -47,6 +47,7 @@ from ..codegen.ir import STATUS_NONFINITE_RESULT, round_to
 from ..codegen.reference import State
 from ..codegen.supervisor_ir import (
     STATUS_INVALID_MODE,
+    STATUS_RATE_LIMITED,
     STATUS_SWITCH_REFUSED,
     STATUS_SWITCHED,
     SupervisorIR,
@@ -64,7 +65,7 @@ from .target import ARENA_BYTES, Layout
 
 INVALID_MODE = 255       #: the mode value written into the state for the invalid-mode path
 SUP_STATUS = ((STATUS_SWITCHED, "SWITCHED"), (STATUS_INVALID_MODE, "INVALID_MODE"),
-              (STATUS_SWITCH_REFUSED, "SWITCH_REFUSED"))
+              (STATUS_SWITCH_REFUSED, "SWITCH_REFUSED"), (STATUS_RATE_LIMITED, "RATE_LIMITED"))
 
 Snapshot = tuple[tuple[int, ...], Any]
 
@@ -97,6 +98,7 @@ class SupLayout:
     meas: int
     out: int
     hold: int
+    rate: int = -1                 # the rate limit's window counter (uint16_t), -1: none
 
     @classmethod
     def of(cls, ir: SupervisorIR) -> SupLayout:
@@ -111,7 +113,8 @@ class SupLayout:
         count = _align(cmd + rs * ir.nu, 2)
         mode = count + 2 * ir.nt
         status = mode + 1
-        size = _align(status + 1, rs)
+        rate = _align(status + 1, 2) if ir.rate_window else -1
+        size = _align(status + 1 if rate < 0 else rate + 2, rs)
         ref = _align(size, 8)
         meas = ref + _align(rs * max(ir.nr, 1), 8)
         out = meas + _align(rs * max(ir.ny, 1), 8)
@@ -119,7 +122,7 @@ class SupLayout:
         if hold + rs * ir.nu > ARENA_BYTES:
             raise ValueError("supervisor too large for the harness arena")
         return cls("f" if rs == 4 else "d", rs, lays, tuple(at), cmd, count, mode, status, size,
-                   ref, meas, out, hold)
+                   ref, meas, out, hold, rate)
 
 
 @dataclass(frozen=True)
@@ -152,7 +155,8 @@ class SupRun:
 
 def _copy(st: SupState) -> SupState:
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
-                    [State(list(m.x), list(m.cmd), m.fault_count, m.status) for m in st.modes])
+                    [State(list(m.x), list(m.cmd), m.fault_count, m.status) for m in st.modes],
+                    rate=st.rate)
 
 
 def replay(sb: SupervisorBuild, name: str, kind: str, inputs: Sequence[Sequence[float]],
@@ -177,7 +181,8 @@ def decode_state(lay: SupLayout, ir: SupervisorIR, raw: bytes) -> Snapshot:
     """A ``name_state_t``'s bytes as :func:`cdmgen.verify.mission_state.ref_snapshot` gives it."""
     f = lay.real
     ints = [raw[lay.mode], raw[lay.status],
-            *struct.unpack(f"<{ir.nt}H", raw[lay.count:lay.count + 2 * ir.nt])]
+            *struct.unpack(f"<{ir.nt}H", raw[lay.count:lay.count + 2 * ir.nt]),
+            *(struct.unpack("<H", raw[lay.rate:lay.rate + 2]) if lay.rate >= 0 else ())]
     vals = list(struct.unpack(f"<{ir.nu}{f}", raw[lay.cmd:lay.cmd + lay.size * ir.nu]))
     for m, (ml, at) in enumerate(zip(lay.modes, lay.mode_at, strict=True)):
         nx = ir.modes[m].controller.nx
@@ -226,6 +231,8 @@ class EmulatedSupervisor:
         raw[lay.count:lay.count + 2 * ir.nt] = struct.pack(f"<{ir.nt}H", *st.count)
         raw[lay.mode] = st.mode & 0xFF
         raw[lay.status] = st.status & 0xFF
+        if lay.rate >= 0:
+            raw[lay.rate:lay.rate + 2] = struct.pack("<H", st.rate & 0xFFFF)
         self.emu.write(self.base, bytes(raw))
 
     def set_mode(self, mode: int) -> None:
@@ -800,6 +807,11 @@ def supervisor_runs(sb: SupervisorBuild, random_vectors: int, seed: int,
     md = mode_runs(sb, per_mode, seed, search_limit)
     rn = random_sup_runs(sb, max(random_vectors // 2, 1), seed)
     walk, undriven = reset_walk_runs(sb, seed=seed)
+    rate: list[SupRun] = []
+    if ir.rate_limit is not None:
+        from .supervisor_rate import rate_limit_runs
+
+        rate = rate_limit_runs(sb, m_states, m_in)
     summary = {"scenarios": [["mission", len(m_in)], ["self-test drive", len(selftest.inputs)]],
                "scenario_steps": len(m_in) + len(selftest.inputs),
                "mission_steps": len(m_in), "selftest_steps": len(selftest.inputs),
@@ -807,7 +819,10 @@ def supervisor_runs(sb: SupervisorBuild, random_vectors: int, seed: int,
                "reset_walk_vectors": len(walk), "reset_walk_undriven": undriven,
                "branch_vectors": len(sw) + len(md) + len(walk), "random_vectors": len(rn),
                "random_seed": seed}
-    return [mission, selftest, *sw, *md, *walk, *rn], summary
+    if ir.rate_limit is not None:
+        summary["rate_limit_vectors"] = len(rate)
+        summary["branch_vectors"] += len(rate)
+    return [mission, selftest, *sw, *md, *walk, *rate, *rn], summary
 
 
 # --------------------------------------------------------------------------- running
@@ -971,10 +986,12 @@ def _dispatch_after_switch(where: str, name: str, src: Sequence[str]) -> bool:
     on the call line itself are the dispatch's range check (:data:`UNREACHABLE_DISPATCH`).
     """
     m = re.search(r"\.c:(\d+)\)", where)
-    if m is None or where.split("+", 1)[0] != f"{name}_step":
+    if m is None or where.split("+", 1)[0] not in (f"{name}_step", f"{name}_limit_"):
         return False
     line = int(m.group(1))
-    return 0 < line <= len(src) and f"{name}_run_(s, ref, meas, cmd)" in src[line - 1]
+    # the rate limit's dispatch (name_limit_) runs after the step made the mode valid too
+    return 0 < line <= len(src) and (f"{name}_run_(s, ref, meas, cmd)" in src[line - 1]
+                                     or "/* the active mode (valid here) */" in src[line - 1])
 
 
 def measure_supervisor(sb: SupervisorBuild, work: Path, random_vectors: int = 3000,
