@@ -821,7 +821,7 @@ def supervisor_runs(sb: SupervisorBuild, random_vectors: int, seed: int,
                "random_seed": seed}
     if ir.rate_limit is not None:
         summary["rate_limit_vectors"] = len(rate)
-        summary["branch_vectors"] += len(rate)
+        summary["branch_vectors"] = len(sw) + len(md) + len(walk) + len(rate)
     return [mission, selftest, *sw, *md, *walk, *rate, *rn], summary
 
 

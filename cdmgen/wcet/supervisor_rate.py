@@ -128,11 +128,11 @@ def rate_limit_runs(sb: SupervisorBuild, mission_states: Sequence[SupState] = ()
             for val in (float("nan"), big):
                 st = _state(ref, m, zero, window)
                 st.modes[m].cmd = [ref.real(_t(ir.dtype, 0.5 * (c.high or 1.0))) for c in lims]
-                v = [0.0] * ir.nv
-                v[i] = val
+                w = [0.0] * ir.nv
+                w[i] = val
                 out.append(replay(sb, f"{mode.name}: rate limit window, its controller holding "
                                   f"its own command, {ir.input_names[i]} = {val!r}", "rate",
-                                  [tuple(v)], st))
+                                  [tuple(w)], st))
     # the mission's steps in the window, a few per mode
     per: dict[int, int] = {}
     for st, v in zip(mission_states, mission_in, strict=False):
