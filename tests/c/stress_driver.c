@@ -8,6 +8,10 @@
  * saturating runs) and calls ctl_reset now and then. After every call it checks that every
  * command and every state value is finite and every limited command within its limits.
  *
+ * A supervisor's shim (tests/test_supervisor_c.py) also defines CTL_NMODES and
+ * CTL_STATE_FINITE(s) (every mode's controller state finite): the driver then corrupts the
+ * mode value now and then and checks that every step leaves a valid mode.
+ *
  * Usage: stress_driver SEED STEPS   (prints "ok STEPS" and exits 0, or the first failure)
  */
 #include <float.h>
@@ -105,6 +109,17 @@ static int check(const ctl_state_t *s, const ctl_real_t cmd[CTL_NU], long step,
             return 1;
         }
     }
+#ifdef CTL_NMODES
+    if (!CTL_STATE_FINITE(s)) {
+        printf("FAIL step %ld (%s): a controller state is not finite\n", step, what);
+        return 1;
+    }
+    if (s->mode >= CTL_NMODES) {
+        printf("FAIL step %ld (%s): mode %u invalid after the call\n", step, what,
+               (unsigned)s->mode);
+        return 1;
+    }
+#else
     for (i = 0; i < CTL_NX; ++i) {
         if (!finite_real(s->x[i])) {
             printf("FAIL step %ld (%s): state %d not finite (%g)\n", step, what, i,
@@ -112,6 +127,7 @@ static int check(const ctl_state_t *s, const ctl_real_t cmd[CTL_NU], long step,
             return 1;
         }
     }
+#endif
     return 0;
 }
 
@@ -177,6 +193,11 @@ int main(int argc, char **argv)
                 meas[i - CTL_NR] = value(c, k);
             }
         }
+#ifdef CTL_NMODES
+        if (rnd() % 499u == 0) { /* a corrupted mode value: the safe mode must be taken */
+            s.mode = (uint8_t)(rnd() & 0xffu);
+        }
+#endif
         ctl_step(&s, ref, meas, cmd);
         if (s.status & 3u) {
             ++held;
