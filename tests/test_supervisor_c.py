@@ -5,7 +5,8 @@ the sanitized stress driver with hostile inputs and corrupted mode values, cppch
 clang-tidy.
 
 The C: tests/cases/supervisor_lon.yaml built in float32 and float64 (four modes of the
-R-50's longitudinal loop, about 15 s each to build), and the committed
+R-50's longitudinal loop, about 15 s each to build), tests/cases/supervisor_rate.yaml (the
+same with the command rate limit after a switch), and the committed
 generated/r50_mission/ (float32, four modes on all four axes; test_generated.py keeps it
 equal to a fresh build). The strict compiles of the committed mission C on gcc, clang,
 gcc -m32 and arm-none-eabi-gcc are in test_supervisor_independent.py.
@@ -44,12 +45,14 @@ def _files(which: str, dtype: str) -> dict[str, str]:
     from cdmgen.build_supervisor import build_supervisor
     from cdmgen.config.core import load_config
 
-    cfg = load_config(CASES / "supervisor_lon.yaml")
+    stem = "supervisor_rate" if which == "sup_rate" else "supervisor_lon"
+    cfg = load_config(CASES / f"{stem}.yaml")
     cfg = replace(cfg, codegen=replace(cfg.codegen, dtype=dtype))
     return dict(build_supervisor(cfg).files)
 
 
-CASES_C = [("sup_lon", "float32"), ("sup_lon", "float64"), ("r50_mission", "float32")]
+CASES_C = [("sup_lon", "float32"), ("sup_lon", "float64"), ("sup_rate", "float32"),
+           ("r50_mission", "float32")]
 
 
 @pytest.fixture(params=CASES_C, ids=lambda p: f"{p[0]}-{p[1]}")
