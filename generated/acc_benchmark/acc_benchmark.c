@@ -170,7 +170,8 @@ void acc_benchmark_step(acc_benchmark_state_t *s, const acc_benchmark_real_t ref
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < ACC_BENCHMARK_NX; ++i) {
@@ -178,6 +179,8 @@ void acc_benchmark_step(acc_benchmark_state_t *s, const acc_benchmark_real_t ref
         }
         for (i = 0; i < ACC_BENCHMARK_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < ACC_BENCHMARK_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -311,7 +311,8 @@ void r50_forward_full_step(r50_forward_full_state_t *s, const r50_forward_full_r
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_FORWARD_FULL_NX; ++i) {
@@ -319,6 +320,8 @@ void r50_forward_full_step(r50_forward_full_state_t *s, const r50_forward_full_r
         }
         for (i = 0; i < R50_FORWARD_FULL_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_FORWARD_FULL_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -311,7 +311,8 @@ void r50_hover_full_step(r50_hover_full_state_t *s, const r50_hover_full_real_t 
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_HOVER_FULL_NX; ++i) {
@@ -319,6 +320,8 @@ void r50_hover_full_step(r50_hover_full_state_t *s, const r50_hover_full_real_t 
         }
         for (i = 0; i < R50_HOVER_FULL_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_HOVER_FULL_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -464,7 +464,8 @@ void r50_hover_full_lqr_step(r50_hover_full_lqr_state_t *s, const r50_hover_full
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_HOVER_FULL_LQR_NX; ++i) {
@@ -472,6 +473,8 @@ void r50_hover_full_lqr_step(r50_hover_full_lqr_state_t *s, const r50_hover_full
         }
         for (i = 0; i < R50_HOVER_FULL_LQR_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_HOVER_FULL_LQR_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -216,7 +216,8 @@ void r50_hover_lat_step(r50_hover_lat_state_t *s, const r50_hover_lat_real_t ref
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_HOVER_LAT_NX; ++i) {
@@ -224,6 +225,8 @@ void r50_hover_lat_step(r50_hover_lat_state_t *s, const r50_hover_lat_real_t ref
         }
         for (i = 0; i < R50_HOVER_LAT_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_HOVER_LAT_NU; ++i) {
             cmd[i] = us[i];
         }
     }

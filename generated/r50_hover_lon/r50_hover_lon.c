@@ -164,7 +164,8 @@ void r50_hover_lon_step(r50_hover_lon_state_t *s, const r50_hover_lon_real_t ref
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_HOVER_LON_NX; ++i) {
@@ -172,6 +173,8 @@ void r50_hover_lon_step(r50_hover_lon_state_t *s, const r50_hover_lon_real_t ref
         }
         for (i = 0; i < R50_HOVER_LON_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_HOVER_LON_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -165,7 +165,8 @@ void r50_hover_lon_tuned_step(r50_hover_lon_tuned_state_t *s, const r50_hover_lo
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_HOVER_LON_TUNED_NX; ++i) {
@@ -173,6 +174,8 @@ void r50_hover_lon_tuned_step(r50_hover_lon_tuned_state_t *s, const r50_hover_lo
         }
         for (i = 0; i < R50_HOVER_LON_TUNED_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_HOVER_LON_TUNED_NU; ++i) {
             cmd[i] = us[i];
         }
     }

@@ -261,7 +261,8 @@ void r50_lqr_step(r50_lqr_state_t *s, const r50_lqr_real_t ref[R50_LQR_NR],
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_LQR_NX; ++i) {
@@ -269,6 +270,8 @@ void r50_lqr_step(r50_lqr_state_t *s, const r50_lqr_real_t ref[R50_LQR_NR],
         }
         for (i = 0; i < R50_LQR_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_LQR_NU; ++i) {
             cmd[i] = us[i];
         }
     }

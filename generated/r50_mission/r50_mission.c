@@ -333,7 +333,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_hover_step(r50_mission_hover_state
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_MISSION_HOVER_NX; ++i) {
@@ -341,6 +342,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_hover_step(r50_mission_hover_state
         }
         for (i = 0; i < R50_MISSION_HOVER_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_MISSION_HOVER_NU; ++i) {
             cmd[i] = us[i];
         }
     }
@@ -1051,7 +1054,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_forward_step(r50_mission_forward_s
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_MISSION_FORWARD_NX; ++i) {
@@ -1059,6 +1063,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_forward_step(r50_mission_forward_s
         }
         for (i = 0; i < R50_MISSION_FORWARD_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_MISSION_FORWARD_NU; ++i) {
             cmd[i] = us[i];
         }
     }
@@ -1771,7 +1777,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_hover_q_step(r50_mission_hover_q_s
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_MISSION_HOVER_Q_NX; ++i) {
@@ -1779,6 +1786,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_hover_q_step(r50_mission_hover_q_s
         }
         for (i = 0; i < R50_MISSION_HOVER_Q_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_MISSION_HOVER_Q_NU; ++i) {
             cmd[i] = us[i];
         }
     }
@@ -2491,7 +2500,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_forward_q_step(r50_mission_forward
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_MISSION_FORWARD_Q_NX; ++i) {
@@ -2499,6 +2509,8 @@ static R50_MISSION_NOINLINE_ void r50_mission_forward_q_step(r50_mission_forward
         }
         for (i = 0; i < R50_MISSION_FORWARD_Q_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_MISSION_FORWARD_Q_NU; ++i) {
             cmd[i] = us[i];
         }
     }

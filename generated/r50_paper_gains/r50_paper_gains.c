@@ -164,7 +164,8 @@ void r50_paper_gains_step(r50_paper_gains_state_t *s, const r50_paper_gains_real
         }
     }
 
-    /* commit */
+    /* commit (two copies from the local us: one loop storing to both s->cmd and cmd would
+       make the compiler check at run time whether they overlap) */
     {
         int i;
         for (i = 0; i < R50_PAPER_GAINS_NX; ++i) {
@@ -172,6 +173,8 @@ void r50_paper_gains_step(r50_paper_gains_state_t *s, const r50_paper_gains_real
         }
         for (i = 0; i < R50_PAPER_GAINS_NU; ++i) {
             s->cmd[i] = us[i];
+        }
+        for (i = 0; i < R50_PAPER_GAINS_NU; ++i) {
             cmd[i] = us[i];
         }
     }
