@@ -80,7 +80,9 @@ class Image:
                 lines = _line_table(elf)
         self._marks = sorted(data_marks)
         self._mark_addr = [a for a, _ in self._marks]
-        self._lines = sorted(lines)
+        # by address only (stable): of the rows at one address the line program's last is
+        # the one in force for the instruction there
+        self._lines = sorted(lines, key=lambda row: row[0])
         self._line_addr = [a for a, _ in self._lines]
         flash = bytearray(FLASH_SIZE)
         for _vaddr, paddr, data, _memsz in self.segments:

@@ -59,6 +59,7 @@ from .cycles import CYCLE_MODEL
 from .emulator import Analyzer, Emulator, Image, PathCost, branch_points, callees, static_bound
 from .inputs import UINT32_MAX, Start, branch_runs, random_runs, search_runs
 from .m4 import frame_budget, library_frames, status_text, unknown_frames
+from .reset_walk import part_bounds, unordered_only
 from .result import WcetResult
 from .target import ARENA_BYTES, Layout
 
@@ -545,7 +546,7 @@ def random_sup_runs(sb: SupervisorBuild, count: int, seed: int) -> list[SupRun]:
 #: and above ``h``, the walk improving on its best and not, and the walk running out of moves.
 WALK_OUTCOMES = ("first guess exact", "first guess not exact", "chk < h", "chk > h",
                  "chk < h after a move", "chk > h after a move",
-                 "improved", "not improved", "walk exhausted")
+                 "improved", "not improved", "walk exhausted", "first guess NaN")
 #: The outcomes of the whole reset and the incoming controller's first step that
 #: :func:`reset_walk_runs` drives per mode besides the walks': a reset state overflowing
 #: either way (the reset refused), the first step's result non-finite (held) with its fault
@@ -578,8 +579,16 @@ def walk_outcomes(r: Callable[[Any], Any], part: Any, h: Any) -> set[str]:
                 return out
             if k == 0:
                 out.add("first guess not exact")
-            # gcc peels the first guess: its move and the later ones are separate branches
-            out.add(("chk < h" if chk < h else "chk > h") + ("" if k == 0 else " after a move"))
+            if np.isnan(chk):
+                # part not finite: xr = h - part is -part's infinity and chk NaN, an
+                # unordered compare (gcc's peeled first move tells it from chk > h)
+                if k == 0:
+                    out.add("first guess NaN")
+            else:
+                # gcc peels the first guess: its move and the later ones are separate
+                # branches
+                out.add(("chk < h" if chk < h else "chk > h")
+                        + ("" if k == 0 else " after a move"))
             xr = r(np.nextafter(xr, r(np.inf) if chk < h else r(-np.inf)))
     out.add("walk exhausted")
     return out
@@ -650,11 +659,41 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
             return _o(part, h)
 
         setattr(cref, "_solve_reset", rec)  # noqa: B010 (this reference only)
-        nwalk = sum(c.reset_state is not None for c in ir.modes[dst].controller.commands)
-        seen: list[set[str]] = [set() for _ in range(nwalk)]
+        ctl = ir.modes[dst].controller
+        walked = [j for j, c in enumerate(ctl.commands) if c.reset_state is not None
+                  and len(ctl.outputs[j].terms) > 1]
+        seen: list[set[str]] = [set() for _ in walked]
+        # the outcomes each walk can take: a first guess NaN only where part can overflow
+        bounds = part_bounds(ctl)
+        want = [set(WALK_OUTCOMES) - ({"first guess NaN"} if bounds[j] is not None else set())
+                for j in walked]
         entry: set[str] = set()
+        k0 = into[0] if into else -1
+        for w, (j, probe) in enumerate(zip(walked, _constructed(ir, dst, k0, walked, rng),
+                                           strict=True)):
+            for label, hold, v in probe:
+                if not want[w] - seen[w]:
+                    break
+                calls.clear()
+                start, vv = _switch_start(ref, k0, dst, hold, v)
+                st = _copy(start)
+                if k0 < 0:
+                    st.mode = INVALID_MODE
+                ref.step(st, vv[:ir.nr], vv[ir.nr:])
+                if len(calls) != len(walked) or not (calls[w] - seen[w]) & {
+                        "improved", "first guess NaN"}:
+                    continue
+                new_w = calls[w] - seen[w]
+                for s_, c_ in zip(seen, calls, strict=True):
+                    s_ |= c_
+                how = (f"{names[ir.transitions[k0].src]}->{names[dst]}" if k0 >= 0
+                       else "invalid mode value")
+                out.append(replay(sb, f"reset walk of {names[dst]}, {how}, "
+                                  f"{ctl.commands[j].name} {label} ({', '.join(sorted(new_w))})",
+                                  "switch", [vv], start,
+                                  frozenset() if k0 >= 0 else frozenset({0})))
         for n in range(candidates):
-            if all(len(s) >= len(WALK_OUTCOMES) for s in seen) and \
+            if all(wn <= sn for wn, sn in zip(want, seen, strict=True)) and \
                     len(entry) >= len(ENTRY_OUTCOMES):
                 break
             k = into[n % len(into)] if into else -1
@@ -703,9 +742,9 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
                                 if c), *sorted(new_entry)])
             out.append(replay(sb, f"reset walk of {names[dst]}, {how} ({what})", "switch",
                               [vv], start, frozenset() if k >= 0 else frozenset({0})))
-        cmds = [c for c in ir.modes[dst].controller.commands if c.reset_state is not None]
-        for cmd, got in zip(cmds, seen, strict=True):
-            miss = [o for o in WALK_OUTCOMES if o not in got]
+        for j, got, wn in zip(walked, seen, want, strict=True):
+            miss = [o for o in WALK_OUTCOMES if o in wn and o not in got]
+            cmd = ctl.commands[j]
             if miss:
                 undriven[f"{names[dst]}: {cmd.name}"] = miss
         # the held command +Inf and -Inf (the reset refused on it; NaN: switch_runs)
@@ -725,6 +764,111 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
         if miss:
             undriven[names[dst]] = miss
     return out, undriven
+
+
+def _switch_start(ref: SupervisorReference, k: int, dst: int, hold: Sequence[float],
+                  v: Sequence[float]) -> tuple[SupState, tuple[float, ...]]:
+    """The state one step before a switch into ``dst``, and its inputs.
+
+    Transition ``k``'s guard driven, its counter one short of the dwell, ``hold`` in force
+    (``k < 0``: the state in ``dst``, to be given an invalid mode value: the safe mode).
+    """
+    ir = ref.ir
+    st = ref.init()
+    st.mode = ir.transitions[k].src if k >= 0 else dst
+    st.cmd = [_t(ir.dtype, h) for h in hold]
+    w = list(v)
+    if k >= 0:
+        st.count[k] = ir.transitions[k].dwell - 1
+        _drive_guard(ir, k, w)
+    return st, tuple(_t(ir.dtype, a) for a in w)
+
+
+def _power_of_two_hold(c: Any) -> float:
+    """The largest power of two the command can hold (within its limits), or its mirror."""
+    hi = 1.0 if c.high is None else float(c.high)
+    lo = -1.0 if c.low is None else float(c.low)
+    if hi > 0.0:
+        return float(2.0 ** np.floor(np.log2(hi)))
+    return -float(2.0 ** np.floor(np.log2(-lo)))
+
+
+def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
+                 rng: np.random.Generator) -> list[list[tuple[str, list[float], list[float]]]]:
+    """Candidates built for the rare outcomes of each walked command of mode ``dst``.
+
+    Per walked command: (label, held commands, inputs) of a switch by transition ``k`` (or
+    an invalid mode value).
+
+    - *improved* (:mod:`cdmgen.wcet.reset_walk`): the command held at a power of two ``h``
+      (the others 0), one input at a time scaled so that ``part`` is about ``-3/4 h`` and
+      drawn again around it: a quarter of the values ``part`` takes there are the ties
+      whose first move improves;
+    - *first guess NaN*: every input of the mode at ``+-max``, the signs those of the
+      coefficients of each steady state and of the command's output, and random ones (a
+      state or ``part`` overflowing).
+    """
+    ref = SupervisorReference(ir)
+    mode = ir.modes[dst]
+    ctl = mode.controller
+    cref = ref.refs[dst]
+    top = float(np.finfo(np.float32 if ir.dtype == "float32" else np.float64).max)
+    guard = ir.transitions[k].input if k >= 0 else -1
+    free = [i for i in mode.inputs if i != guard]
+    got: list[Any] = []
+    orig = cref._solve_reset
+
+    def rec(part: Any, h: Any) -> Any:
+        got.append(part)
+        return orig(part, h)
+
+    setattr(cref, "_solve_reset", rec)  # noqa: B010 (this reference only)
+
+    def parts(hold: Sequence[float], v: Sequence[float]) -> list[Any]:
+        start, vv = _switch_start(ref, k, dst, hold, v)
+        if k < 0:
+            start.mode = INVALID_MODE
+        got.clear()
+        ref.step(start, vv[:ir.nr], vv[ir.nr:])
+        return list(got)
+
+    out: list[list[tuple[str, list[float], list[float]]]] = []
+    for w, j in enumerate(walked):
+        cands: list[tuple[str, list[float], list[float]]] = []
+        h = _power_of_two_hold(ctl.commands[j])
+        hold = [0.0] * ir.nu
+        hold[j] = h
+        zero = [0.0] * ir.nv
+        p0 = parts(hold, zero)
+        for i in free:
+            one = list(zero)
+            one[i] = 1.0
+            p1 = parts(hold, one)
+            if len(p0) != len(walked) or len(p1) != len(walked):
+                continue
+            g = float(p1[w]) - float(p0[w])
+            if g == 0.0 or not np.isfinite(g):
+                continue
+            for _ in range(12):
+                vi = (-0.75 * h * float(rng.uniform(0.85, 1.15)) - float(p0[w])) / g
+                v = list(zero)
+                v[i] = vi
+                cands.append((f"held at {h:g}, input {ir.input_names[i]} = {vi:.9g}", hold, v))
+        signs: list[list[float]] = []
+        for st in (*ctl.steady, ctl.outputs[j]):
+            if st is not None and st.terms:
+                sg = [0.0] * ir.nv
+                for t in st.terms:
+                    if t.src == "v":
+                        sg[mode.inputs[t.index]] = float(np.sign(t.coeff))
+                signs += [sg, [-a for a in sg]]
+        signs += [[float(rng.choice([-1.0, 1.0])) for _ in range(ir.nv)] for _ in range(64)]
+        for sg in signs:
+            v = [top * a if i in free else 0.0 for i, a in enumerate(sg)]
+            cands.append(("inputs at +-max", [0.0] * ir.nu, v))
+        out.append(cands)
+    del cref._solve_reset
+    return out
 
 
 def _hold_near_part(ref: SupervisorReference, k: int, hold: list[float], v: list[float],
@@ -968,13 +1112,66 @@ def _dispatch_after_switch(where: str, name: str, src: Sequence[str]) -> bool:
     """Whether an outcome is in ``name_step`` at the inlined ``name_run_`` dispatch.
 
     Its cases (the modes' steps) are separate functions with their own lines; the outcomes
-    on the call line itself are the dispatch's range check (:data:`UNREACHABLE_DISPATCH`).
+    on the call line itself, or on ``name_run_``'s ``switch (s->mode)``, are the dispatch's
+    range check (:data:`UNREACHABLE_DISPATCH`).
     """
     m = re.search(r"\.c:(\d+)\)", where)
     if m is None or where.split("+", 1)[0] != f"{name}_step":
         return False
     line = int(m.group(1))
-    return 0 < line <= len(src) and f"{name}_run_(s, ref, meas, cmd)" in src[line - 1]
+    if not 0 < line <= len(src):
+        return False
+    if f"{name}_run_(s, ref, meas, cmd)" in src[line - 1]:
+        return True
+    if src[line - 1].strip() != "switch (s->mode) {":
+        return False
+    above = next((t for t in reversed(src[:line - 1]) if re.match(r"(static |void |int )", t)),
+                 "")
+    return f" {name}_run_(" in above
+
+
+def _walk_nan_reason(image: Image, sb: SupervisorBuild, src: Sequence[str],
+                     point: tuple[int, str]) -> str | None:
+    """Why an outcome of a mode's reset cannot run: it needs a walk's compare unordered.
+
+    :func:`cdmgen.wcet.reset_walk.unordered_only` finds, in the binary, the VCMP whose NaN
+    result alone reaches the outcome; its source line names the walk (the command of the
+    ``h = hold[j];`` above it, in the mode of the ``_reset(`` above that). The compare is of
+    ``chk`` or ``err`` with ``h`` or ``best_err``, all finite when ``part`` is:
+    :func:`cdmgen.wcet.reset_walk.part_bounds` proves it for the command, or None (no claim).
+    """
+    fn = image.function_at(point[0])
+    name = sb.ir.name
+    if not fn.startswith(f"{name}_") or not fn.endswith("_reset"):
+        return None
+    cmp_at = unordered_only(image, fn, point[0], point[1])
+    if cmp_at is None:
+        return None
+    m = re.search(r"\.c:(\d+)\)", image.where(cmp_at))
+    if m is None:
+        return None
+    line = int(m.group(1))
+    j = mode = None
+    for n in range(line - 1, -1, -1):
+        got = re.match(r"\s*h = hold\[(\d+)\];", src[n]) if j is None else None
+        if got:
+            j = int(got.group(1))
+        fm = re.search(rf"\b{name}_(\w+)_reset\(", src[n])
+        if fm:
+            mode = fm.group(1)
+            break
+    names = [md.name for md in sb.ir.modes]
+    if j is None or mode not in names:
+        return None
+    ctl = sb.ir.modes[names.index(mode)].controller
+    bound = part_bounds(ctl)[j] if j < ctl.nu else None
+    if bound is None:
+        return None
+    return (f"needs the compare at {image.where(cmp_at)} unordered (the only flags that reach "
+            f"it: binary analysis), a NaN chk in {mode}'s walk of {ctl.commands[j].name}; "
+            f"chk is NaN only for a non-finite part, and |part| <= {float(bound):.6g} < max "
+            "for every finite input the walk runs on (interval bound over the reset's "
+            "arithmetic, each rounding and ulp move inflated): part, xr and chk stay finite")
 
 
 def measure_supervisor(sb: SupervisorBuild, work: Path, random_vectors: int = 3000,
@@ -1013,9 +1210,19 @@ def measure_supervisor(sb: SupervisorBuild, work: Path, random_vectors: int = 30
     covered = points & t.outcomes
     missing = sorted(points - covered)
     src = sb.files[f"{name}.c"].splitlines()
-    unreachable = [a for a in missing if _zero_case_of_next(image.where(a[0]), src)
-                   or _dispatch_after_switch(image.where(a[0]), name, src)]
-    missing = [a for a in missing if a not in unreachable]
+    reasons: dict[tuple[int, str], str] = {}
+    for a in missing:
+        where = image.where(a[0])
+        if _zero_case_of_next(where, src):
+            reasons[a] = UNREACHABLE_ZERO_CASE
+        elif _dispatch_after_switch(where, name, src):
+            reasons[a] = UNREACHABLE_DISPATCH
+        else:
+            why = _walk_nan_reason(image, sb, src, a)
+            if why is not None:
+                reasons[a] = why
+    unreachable = [a for a in missing if a in reasons]
+    missing = [a for a in missing if a not in reasons]
     frames = {**library_frames(image, unknown_frames(cb, image)), **folded_frames(cb, image)}
     static, chain = cb.stack.chain(step, frames)
     bound = static_bound(image, step)
@@ -1064,10 +1271,8 @@ def measure_supervisor(sb: SupervisorBuild, work: Path, random_vectors: int = 30
         cycle_model=CYCLE_MODEL, worst_path=w,
         branches_covered=len(covered), branches_total=len(points),
         branches_missing=[f"{image.where(a)}: {o}" for a, o in missing],
-        branches_unreachable=[
-            f"{image.where(a)}: {o} ("
-            + (UNREACHABLE_ZERO_CASE if _zero_case_of_next(image.where(a), src)
-               else UNREACHABLE_DISPATCH) + ")" for a, o in unreachable],
+        branches_unreachable=[f"{image.where(a)}: {o} ({reasons[(a, o)]})"
+                              for a, o in unreachable],
         stack_bytes=max(t.stack, static), stack_painted_bytes=t.stack,
         stack_static_bytes=static, stack_agree=t.stack == static,
         text_bytes=cb.sizes.text, rodata_bytes=cb.sizes.rodata, data_bytes=cb.sizes.data,
