@@ -28,7 +28,7 @@ from cdmgen.wcet.supervisor import (
     run_supervisor,
 )
 
-from .conftest import CASES, require_tool, run_cli
+from .conftest import CASES, EXAMPLES, require_tool, run_cli
 
 CFG = CASES / "supervisor_lon.yaml"
 
@@ -78,19 +78,29 @@ def test_wcet_supervisor_bit_exact_per_mode_and_switch(sb: SupervisorBuild,
 
 
 def test_wcet_supervisor_mode_logic_covered(sb: SupervisorBuild, wr: WcetResult) -> None:
-    """Every outcome of the step's own code; the reset walks; the unreachable ones listed.
+    """Every outcome covered or proved unreachable, each proof with its reason.
 
-    The step's own outcomes are all covered (the range check of the mode dispatch gcc
-    copies onto the switch path is reported unreachable, with its reason). What stays
-    uncovered in this short run is known and listed here, each with why (README: wcet of
-    a supervisor): a gap outside this list fails.
+    The unreachable ones: next_'s +-0 case, the range check of the mode dispatch gcc copies
+    onto the switch path, and a walk's NaN first guess where its part is bounded below max.
+    What stays uncovered in this short run is known and listed here, each with why (README:
+    wcet of a supervisor): a gap outside this list fails.
     """
+    from cdmgen.wcet.reset_walk import part_bounds
+
     name = sb.ir.name
     assert not [m for m in wr.branches_missing if m.startswith(f"{name}_step+")]
     assert wr.branches_unreachable
+    bounded = {(m.name, c.name) for m in sb.ir.modes
+               for c, b in zip(m.controller.commands, part_bounds(m.controller), strict=True)
+               if b is not None}
     for u in wr.branches_unreachable:
-        assert ("next_ never sees +-0" in u and ("_reset+" in u or "_next_+" in u)) or \
-            ("dispatch's default" in u and u.startswith(f"{name}_step+")), u
+        if "unordered" in u:
+            walk = re.search(r"NaN chk in (\w+)'s walk of (\w+)", u)
+            assert walk and (walk.group(1), walk.group(2)) in bounded, u
+            assert u.startswith(f"{name}_{walk.group(1)}_reset+") and "< max" in u, u
+        else:
+            assert ("next_ never sees +-0" in u and ("_reset+" in u or "_next_+" in u)) or \
+                ("dispatch's default" in u and u.startswith(f"{name}_step+")), u
     assert wr.branches_covered + len(wr.branches_unreachable) + len(wr.branches_missing) \
         == wr.branches_total
     src = sb.files[f"{name}.c"].splitlines()
@@ -101,19 +111,17 @@ def test_wcet_supervisor_mode_logic_covered(sb: SupervisorBuild, wr: WcetResult)
             # a q mode's non-finite-result hold: the full per-mode search drives it
             assert fn.endswith("_q_step.isra.0") and ("fault_count++" in line
                                                         or "probe" in line), m
-        elif "err < best_err" in line:
-            # the walk improving on its first guess: only h - part overflowing does, and
-            # with the command limited to [-1, 1] it cannot (test_reset_walk_outcomes)
-            mode = fn[len(name) + 1:-len("_reset")]
-            assert "improved" in wr.inputs["reset_walk_undriven"][f"{mode}: d_lon"], m
         else:
-            # forward_q's reset state cannot overflow: sum |k| < 1 over its inputs
-            assert fn == f"{name}_forward_q_reset", m
+            # forward_q's reset state cannot overflow (sum |k| < 1 over its inputs:
+            # test_reset_walk_outcomes): its overflow check's refusal
+            assert fn == f"{name}_forward_q_reset" and "_MAX" in line, m
     assert wr.inputs["reset_walk_vectors"] > 0
+    assert not [k for k in wr.inputs["reset_walk_undriven"] if ":" in k]
 
 
 def test_reset_walk_outcomes(sb: SupervisorBuild) -> None:
     """The walk's outcomes named as the C takes them, and the family driving each of them."""
+    from cdmgen.wcet.reset_walk import part_bounds
     from cdmgen.wcet.supervisor import WALK_OUTCOMES, reset_walk_runs, walk_outcomes
 
     r = np.float32
@@ -123,19 +131,23 @@ def test_reset_walk_outcomes(sb: SupervisorBuild) -> None:
             "not improved", "walk exhausted"} <= big and "improved" not in big
     with np.errstate(all="ignore"):
         assert "improved" in walk_outcomes(r, r(2.9126076e38), r(-5.166774e37))
+    # the held command at its limit 1 (a power of two), part a tie: the first move improves
+    assert "improved" in walk_outcomes(r, r(-5 * 2.0 ** -24), r(1.0))
     runs, undriven = reset_walk_runs(sb, candidates=1500, seed=20261213)
     assert runs and all(run.kind == "switch" for run in runs)
+    assert any("improved" in run.name and "held at 1" in run.name for run in runs)
     for m in sb.ir.modes:
-        miss = set(undriven.get(f"{m.name}: d_lon", []))
-        assert miss <= {"improved"}, (m.name, miss)
-        assert set(WALK_OUTCOMES) - miss - {"improved"} == set(WALK_OUTCOMES) - {"improved"}
-    # the held command is limited to [-1, 1]: h - part overflows only for |part| > max - 1,
-    # never rounding to Inf, so the walk cannot improve on its first guess (sampled)
-    rng = np.random.default_rng(7)
-    with np.errstate(all="ignore"):
-        for _ in range(20000):
-            part = r(rng.choice([-1, 1]) * 10 ** rng.uniform(-45, 38.5))
-            assert "improved" not in walk_outcomes(r, part, r(rng.uniform(-1, 1)))
+        c = m.controller
+        bounds = part_bounds(c)
+        for j, cmd in enumerate(c.commands):
+            if cmd.reset_state is None or len(c.outputs[j].terms) < 2:
+                continue
+            # every outcome driven, but a NaN first guess where part is proved finite
+            assert f"{m.name}: {cmd.name}" not in undriven, (m.name, undriven)
+            if bounds[j] is None:
+                assert any(f"{cmd.name} inputs at +-max (first guess NaN" in run.name
+                           and f"reset walk of {m.name}," in run.name for run in runs), m.name
+    assert "first guess NaN" in WALK_OUTCOMES and "improved" in WALK_OUTCOMES
     # forward_q: the rest of the command cannot overflow (sum |k| < 1): no refused reset
     # accepted for every input at +-max in every sign combination and each limit held
     import itertools
@@ -152,6 +164,81 @@ def test_reset_walk_outcomes(sb: SupervisorBuild) -> None:
             v = [r(sg * top) for sg in signs]
             for h in (-1.0, 1.0):
                 assert cref.reset(cref.init(), [r(h)], v[:c.nr], v[c.nr:]) == 0, (signs, h)
+
+
+def test_nan_only_outcomes_run_only_on_a_nan_walk(tmp_path: Path) -> None:
+    """The binary analysis behind the NaN-first-guess proofs agrees with execution.
+
+    On examples/r50_mission.yaml (four walks a mode, two whose part can overflow; the
+    single walk of supervisor_lon compiles without a NaN-only slot).
+
+    Every IT-slot outcome of the modes' resets that the flag analysis says only an
+    unordered compare reaches is executed by no switch step whose walk of that command
+    stays finite, and executed by at least one where it is NaN (a command whose part can
+    overflow); and where part is bounded, no run executes it.
+    """
+    from cdmgen.codegen.supervisor_ref import SupervisorReference
+    from cdmgen.wcet.cross import cross_build
+    from cdmgen.wcet.emulator import Emulator, Image, branch_points
+    from cdmgen.wcet.reset_walk import part_bounds
+    from cdmgen.wcet.supervisor import _copy, reset_walk_runs, walk_nan_outcome, walk_outcomes
+
+    require_tool("arm-none-eabi-gcc")
+    sb = build_supervisor(load_config(EXAMPLES / "r50_mission.yaml"))
+    cb = cross_build(sb.files, sb.ir.name, tmp_path, sb.config.target.cflags)
+    image = Image(cb.elf)
+    ctl = EmulatedSupervisor(Emulator(image), sb)
+    src = sb.files[f"{sb.ir.name}.c"].splitlines()
+    resets = [f"{sb.ir.name}_{m.name}_reset" for m in sb.ir.modes
+              if f"{sb.ir.name}_{m.name}_reset" in image.symbols]
+    claims = {}
+    for pt in branch_points(image, resets):
+        got = walk_nan_outcome(image, sb, src, pt)
+        if got is not None:
+            claims[pt] = got[1:]
+    assert claims
+    names = [m.name for m in sb.ir.modes]
+    runs, _ = reset_walk_runs(sb, candidates=300, seed=20261213)
+    executed: set[tuple[int, str]] = set()
+    for run in runs:
+        # which walks go NaN at their first guess, by the reference
+        ref = SupervisorReference(sb.ir)
+        seen: list[list[set[str]]] = [[] for _ in sb.ir.modes]
+        for m, cref in enumerate(ref.refs):
+            orig = cref._solve_reset
+
+            def rec(p, h, _o=orig, _c=cref, _s=seen[m]):  # type: ignore[no-untyped-def]
+                _s.append(walk_outcomes(_c.real, p, h))
+                return _o(p, h)
+
+            cref._solve_reset = rec   # type: ignore[method-assign]
+        nan: set[tuple[str, int]] = set()
+        st = ref.init() if run.start is None else _copy(run.start)
+        if 0 in run.corrupt:
+            st.mode = 255
+        v = run.inputs[0]
+        ref.step(st, v[:sb.ir.nr], v[sb.ir.nr:])
+        for m, calls in enumerate(seen):
+            c = sb.ir.modes[m].controller
+            walked = [j for j, cc in enumerate(c.commands)
+                      if cc.reset_state is not None and len(c.outputs[j].terms) > 1]
+            nan |= {(names[m], j) for j, o in zip(walked, calls, strict=False)
+                    if "first guess NaN" in o}
+        if run.start is None:
+            ctl.init()
+        else:
+            ctl.set_state(run.start)
+        if 0 in run.corrupt:
+            ctl.set_mode(255)
+        cost = ctl.step(v)[1]
+        for pt, walk in claims.items():
+            if pt in cost.outcomes:
+                assert walk in nan, (run.name, image.where(pt[0]), walk)
+                executed.add(pt)
+    assert executed
+    for pt, (mode, j) in claims.items():
+        if part_bounds(sb.ir.modes[names.index(mode)].controller)[j] is not None:
+            assert pt not in executed, image.where(pt[0])
 
 
 def test_wcet_supervisor_catches_a_wrong_expectation(sb: SupervisorBuild, wr: WcetResult,

@@ -668,30 +668,33 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
         want = [set(WALK_OUTCOMES) - ({"first guess NaN"} if bounds[j] is not None else set())
                 for j in walked]
         entry: set[str] = set()
-        k0 = into[0] if into else -1
-        for w, (j, probe) in enumerate(zip(walked, _constructed(ir, dst, k0, walked, rng),
-                                           strict=True)):
-            for label, hold, v in probe:
-                if not want[w] - seen[w]:
-                    break
-                calls.clear()
-                start, vv = _switch_start(ref, k0, dst, hold, v)
-                st = _copy(start)
-                if k0 < 0:
-                    st.mode = INVALID_MODE
-                ref.step(st, vv[:ir.nr], vv[ir.nr:])
-                if len(calls) != len(walked) or not (calls[w] - seen[w]) & {
-                        "improved", "first guess NaN"}:
-                    continue
-                new_w = calls[w] - seen[w]
-                for s_, c_ in zip(seen, calls, strict=True):
-                    s_ |= c_
-                how = (f"{names[ir.transitions[k0].src]}->{names[dst]}" if k0 >= 0
-                       else "invalid mode value")
-                out.append(replay(sb, f"reset walk of {names[dst]}, {how}, "
-                                  f"{ctl.commands[j].name} {label} ({', '.join(sorted(new_w))})",
-                                  "switch", [vv], start,
-                                  frozenset() if k0 >= 0 else frozenset({0})))
+        # every way in: a guard that needs its input large (above a threshold) coarsens part
+        rare = {"improved", "first guess NaN"}
+        for k0 in into or [-1]:
+            if not any(rare & wn - sn for wn, sn in zip(want, seen, strict=True)):
+                break
+            how = (f"{names[ir.transitions[k0].src]}->{names[dst]}" if k0 >= 0
+                   else "invalid mode value")
+            probes = _constructed(ir, dst, k0, walked, rng)
+            for w, (j, probe) in enumerate(zip(walked, probes, strict=True)):
+                for label, hold, v in probe:
+                    if not rare & want[w] - seen[w]:
+                        break
+                    calls.clear()
+                    start, vv = _switch_start(ref, k0, dst, hold, v)
+                    st = _copy(start)
+                    if k0 < 0:
+                        st.mode = INVALID_MODE
+                    ref.step(st, vv[:ir.nr], vv[ir.nr:])
+                    if len(calls) != len(walked) or not rare & calls[w] - seen[w]:
+                        continue
+                    new_w = calls[w] - seen[w]
+                    for s_, c_ in zip(seen, calls, strict=True):
+                        s_ |= c_
+                    out.append(replay(sb, f"reset walk of {names[dst]}, {how}, "
+                                      f"{ctl.commands[j].name} {label} "
+                                      f"({', '.join(sorted(new_w))})", "switch", [vv], start,
+                                      frozenset() if k0 >= 0 else frozenset({0})))
         for n in range(candidates):
             if all(wn <= sn for wn, sn in zip(want, seen, strict=True)) and \
                     len(entry) >= len(ENTRY_OUTCOMES):
@@ -801,9 +804,9 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
     an invalid mode value).
 
     - *improved* (:mod:`cdmgen.wcet.reset_walk`): the command held at a power of two ``h``
-      (the others 0), one input at a time scaled so that ``part`` is about ``-3/4 h`` and
-      drawn again around it: a quarter of the values ``part`` takes there are the ties
-      whose first move improves;
+      (the others 0), the inputs at the mode's trims and one at a time moved so that
+      ``part`` is about ``-3/4 h``, drawn again around it: a quarter of the values ``part``
+      takes there are the ties whose first move improves;
     - *first guess NaN*: every input of the mode at ``+-max``, the signs those of the
       coefficients of each steady state and of the command's output, and random ones (a
       state or ``part`` overflowing).
@@ -838,11 +841,15 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
         h = _power_of_two_hold(ctl.commands[j])
         hold = [0.0] * ir.nu
         hold[j] = h
+        # the inputs at the mode's trims (its controller's inputs 0): part's partial sums
+        # small, its grid as fine as its value
         zero = [0.0] * ir.nv
+        for i, off in zip(mode.inputs, mode.offsets, strict=True):
+            zero[i] = _t(ir.dtype, off)
         p0 = parts(hold, zero)
         for i in free:
             one = list(zero)
-            one[i] = 1.0
+            one[i] = zero[i] + 1.0
             p1 = parts(hold, one)
             if len(p0) != len(walked) or len(p1) != len(walked):
                 continue
@@ -850,7 +857,7 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
             if g == 0.0 or not np.isfinite(g):
                 continue
             for _ in range(12):
-                vi = (-0.75 * h * float(rng.uniform(0.85, 1.15)) - float(p0[w])) / g
+                vi = zero[i] + (-0.75 * h * float(rng.uniform(0.85, 1.15)) - float(p0[w])) / g
                 v = list(zero)
                 v[i] = vi
                 cands.append((f"held at {h:g}, input {ir.input_names[i]} = {vi:.9g}", hold, v))
@@ -1130,15 +1137,18 @@ def _dispatch_after_switch(where: str, name: str, src: Sequence[str]) -> bool:
     return f" {name}_run_(" in above
 
 
-def _walk_nan_reason(image: Image, sb: SupervisorBuild, src: Sequence[str],
-                     point: tuple[int, str]) -> str | None:
-    """Why an outcome of a mode's reset cannot run: it needs a walk's compare unordered.
+def walk_nan_outcome(image: Image, sb: SupervisorBuild, src: Sequence[str],
+                     point: tuple[int, str]) -> tuple[int, str, int] | None:
+    """The walk whose NaN compare alone reaches a branch outcome of a mode's reset.
 
-    :func:`cdmgen.wcet.reset_walk.unordered_only` finds, in the binary, the VCMP whose NaN
-    result alone reaches the outcome; its source line names the walk (the command of the
-    ``h = hold[j];`` above it, in the mode of the ``_reset(`` above that). The compare is of
-    ``chk`` or ``err`` with ``h`` or ``best_err``, all finite when ``part`` is:
-    :func:`cdmgen.wcet.reset_walk.part_bounds` proves it for the command, or None (no claim).
+    :func:`cdmgen.wcet.reset_walk.unordered_only` finds, in the binary, the VCMP whose
+    unordered result alone reaches the outcome; its source line names the walk (the
+    command of the ``h = hold[j];`` above it, in the mode of the ``_reset(`` above that).
+
+    Returns
+    -------
+    tuple or None
+        (the VCMP's address, the mode's name, the command's index), or None.
     """
     fn = image.function_at(point[0])
     name = sb.ir.name
@@ -1161,10 +1171,25 @@ def _walk_nan_reason(image: Image, sb: SupervisorBuild, src: Sequence[str],
             mode = fm.group(1)
             break
     names = [md.name for md in sb.ir.modes]
-    if j is None or mode not in names:
+    if j is None or mode not in names or j >= sb.ir.modes[names.index(mode)].controller.nu:
         return None
-    ctl = sb.ir.modes[names.index(mode)].controller
-    bound = part_bounds(ctl)[j] if j < ctl.nu else None
+    return cmp_at, mode, j
+
+
+def _walk_nan_reason(image: Image, sb: SupervisorBuild, src: Sequence[str],
+                     point: tuple[int, str]) -> str | None:
+    """Why an outcome of a mode's reset cannot run: it needs a walk's compare unordered.
+
+    The walk is :func:`walk_nan_outcome`'s. The compare is of ``chk`` or ``err`` with ``h``
+    or ``best_err``, all finite when ``part`` is: :func:`cdmgen.wcet.reset_walk.part_bounds`
+    proves it for the command, or None (no claim).
+    """
+    got = walk_nan_outcome(image, sb, src, point)
+    if got is None:
+        return None
+    cmp_at, mode, j = got
+    ctl = sb.ir.modes[[md.name for md in sb.ir.modes].index(mode)].controller
+    bound = part_bounds(ctl)[j]
     if bound is None:
         return None
     return (f"needs the compare at {image.where(cmp_at)} unordered (the only flags that reach "
@@ -1307,5 +1332,6 @@ __all__ = [
     "run_supervisor",
     "supervisor_runs",
     "switch_runs",
+    "walk_nan_outcome",
     "walk_outcomes",
 ]
