@@ -543,7 +543,9 @@ def random_sup_runs(sb: SupervisorBuild, count: int, seed: int) -> list[SupRun]:
 
 #: The outcomes of one command's exact-reset walk (``name_reset``'s ulp search) that
 #: :func:`reset_walk_runs` drives in every mode: the first guess exact or not, ``chk`` below
-#: and above ``h``, the walk improving on its best and not, and the walk running out of moves.
+#: and above ``h``, the walk improving on its best and not, the walk running out of moves,
+#: and the first guess NaN (``part`` not finite; not wanted where
+#: :func:`cdmgen.wcet.reset_walk.part_bounds` proves ``part`` finite).
 WALK_OUTCOMES = ("first guess exact", "first guess not exact", "chk < h", "chk > h",
                  "chk < h after a move", "chk > h after a move",
                  "improved", "not improved", "walk exhausted", "first guess NaN")
@@ -631,7 +633,9 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
     value), seeded candidates of held command and inputs are tried on the supervisor
     reference (cheap) with that mode's walk instrumented; a candidate is kept when it drives
     an outcome of :data:`WALK_OUTCOMES` of one of the mode's commands not yet driven. The
-    kept ones run on the target as switch steps.
+    rare ones (the walk improving, a NaN first guess) are tried first from built candidates
+    (:func:`_constructed`) over every transition into the mode. The kept ones run on the
+    target as switch steps.
 
     Returns the runs and, per ``mode: command``, the outcomes that no candidate drove
     (reported; the branch coverage then fails on them if they are reachable in the C).
