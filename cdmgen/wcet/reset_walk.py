@@ -211,9 +211,13 @@ def unordered_only(image: Image, fn: str, address: int, outcome: str) -> int | N
     block's entry; when every way into the block is a B<c> (or the fall-through past one)
     whose flags are those of one VCMP, the comparison results that reach the slot with the
     given outcome are worked out from the flags (:data:`FP_RESULTS`); when that is only
-    "unordered", the VCMP's address is returned, else None (no claim).
+    "unordered", the VCMP's address is returned, else None (no claim: any instruction on
+    the way that is not known to keep the flags, another kind of way in, a computed jump
+    in the function).
     """
     insns = image.function_insns(fn)
+    if any(i.kind in ("tb", "ldr_pc") for i in insns):
+        return None          # a computed jump could enter any block: no claim
     addrs = [i.address for i in insns]
     targets = {i.target for i in insns if i.target is not None}
     it_k = next((k for k in range(len(insns) - 1, -1, -1) if addrs[k] < address
