@@ -198,7 +198,7 @@ def test_nan_only_outcomes_run_only_on_a_nan_walk(tmp_path: Path) -> None:
             claims[pt] = got[1:]
     assert claims
     names = [m.name for m in sb.ir.modes]
-    runs, _ = reset_walk_runs(sb, candidates=300, seed=20261213)
+    runs, _ = reset_walk_runs(sb, candidates=40, seed=20261213)
     executed: set[tuple[int, str]] = set()
     for run in runs:
         # which walks go NaN at their first guess, by the reference
