@@ -230,7 +230,9 @@ def envelope(variants: Sequence[Variant], runs: Sequence[Nominal],
                 ok = rb.mc_stable
                 ys = mc_y[ok] if np.any(ok) else mc_y
                 lo, hi = np.nanmin(ys, axis=0), np.nanmax(ys, axis=0)
-                p5, p95 = np.nanpercentile(ys, 5, axis=0), np.nanpercentile(ys, 95, axis=0)
+                # the same percentiles; np.percentile (one pass) when there is no NaN
+                pct = np.nanpercentile if np.isnan(ys).any() else np.percentile
+                p5, p95 = pct(ys, [5, 95], axis=0)
             ax.fill_between(rb.t_dec, lo, hi, color="C0", alpha=0.15,
                             label=f"Monte Carlo min-max ({int(np.sum(ok))} stable)")
             ax.fill_between(rb.t_dec, p5, p95, color="C0", alpha=0.35, label="5-95 %")
