@@ -12,6 +12,7 @@ import dataclasses
 import itertools
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -402,3 +403,37 @@ def test_cli_build_summary_and_design_of_every_mode(sb: SupervisorBuild,
     res = run_cli("design", CFG, "--json")
     assert res.code == 0, res.err
     assert sorted(res.json()["modes"]) == ["forward", "forward_q", "hover", "hover_q"]
+
+
+def test_mission_models_the_computation_delay(sb: SupervisorBuild, tmp_path: Path) -> None:
+    """With ``discretization.computation_delay`` the mission's plant gets each command one
+    period late, in verify's C flight and in the reference flight (wcet's, PIL's, the
+    report's); without it, at once. Each flight's outputs are replayed on the plant family
+    with the commands shifted by 0 and by 1 step: exactly one shift reproduces them."""
+    from cdmgen.wcet.supervisor import fly_mission
+
+    old = "discretization: {method: tustin, sample_time: 0.01}"
+    assert old in TEXT
+    sbd = build_supervisor(loads_config(
+        TEXT.replace(old, "discretization: {method: tustin, sample_time: 0.01, "
+                     "computation_delay: true}"), "delay.yaml"))
+
+    def replay(fam: Any, cmds: list[list[float]], shift: int) -> Any:
+        u_idx = [fam.inputs.index(c) for c in sb.ir.cmd_names]
+        i_speed = fam.states.index("u")
+        x, u, ys = np.zeros(len(fam.states)), np.zeros(len(fam.inputs)), []
+        for k in range(len(cmds)):
+            ys.append(fam.c @ x)
+            u[u_idx] = cmds[k - shift] if k >= shift else [0.0] * sb.ir.nu
+            phi, gam = fam.step_matrices(float(x[i_speed]))
+            x = phi @ x + gam @ u
+        return np.array(ys)
+
+    for build, shift in ((sb, 0), (sbd, 1)):
+        fam = plant_family(build)
+        ref_fl = fly_mission(build, max_steps=600)
+        c_fl = fly(build, _compile(build, tmp_path / f"d{shift}"), fam)
+        for y, cmds in ((ref_fl.y, ref_fl.cmd), (c_fl.y[:600], c_fl.cmd[:600])):
+            y = np.array(y)
+            assert np.array_equal(replay(fam, cmds, shift), y)
+            assert not np.array_equal(replay(fam, cmds, 1 - shift), y)

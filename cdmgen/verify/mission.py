@@ -280,6 +280,8 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     st = ref.init()
     x = np.zeros(len(family.states))
     u_plant = np.zeros(len(family.inputs))
+    delay = sb.config.discretization.computation_delay
+    pending = [0.0] * ir.nu
     run = _Run(steps=n)
     names = [mm.name for mm in ir.modes]
     prev = [f(0.0)] * ir.nu
@@ -350,7 +352,10 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
             run.failures.append(f"the plant is not finite from step {k}")
             run.steps = k + 1
             break
-        u_plant[u_idx] = cmd_c
+        applied = cmd_c
+        if delay:  # discretization.computation_delay: applied one period late
+            applied, pending = pending, applied
+        u_plant[u_idx] = applied
         phi_m, gam = family.step_matrices(float(x[i_speed]))
         x = phi_m @ x + gam @ u_plant
         if len(run.failures) > 20:

@@ -318,6 +318,8 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     st = ref.init()
     x = np.zeros(len(fam.states))
     u = np.zeros(len(fam.inputs))
+    delay = sb.config.discretization.computation_delay
+    pending = [0.0] * sb.ir.nu
     out = MissionFlight()
     for k in range(n):
         y = fam.c @ x
@@ -350,7 +352,10 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
         out.steps = k + 1
         if not np.all(np.isfinite(x)):
             break
-        u[u_idx] = [float(c) for c in cmd]
+        applied = [float(c) for c in cmd]
+        if delay:  # discretization.computation_delay: applied one period late
+            applied, pending = pending, applied
+        u[u_idx] = applied
         phi, gam = fam.step_matrices(float(x[i_speed]))
         x = phi @ x + gam @ u
     return out
