@@ -235,7 +235,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     if isinstance(rep, MissionReport):  # a supervisor: the mission, per mode and phase
         rep.write(out, force=args.force)
         sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n"
-                         f"  {rep.verdicts['mission']}\n")
+                         f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
+        from .report.mission import c_bit_exact as mission_bit_exact
+
+        if not mission_bit_exact(rep):
+            sys.stderr.write("cdmgen report: a mode's generated C differs from the reference "
+                             "on some lanes (see above)\n")
+            return 1
         return 0
     rep.write(out, force=args.force)
     pngs = sorted(n for n in rep.files if n.endswith(".png"))

@@ -313,6 +313,10 @@ def test_report_of_a_supervisor(tmp_path: Path) -> None:
         assert f"## {title}" in md
     for mode in ("hover", "forward", "hover_q", "forward_q"):
         assert re.search(rf"^\| {mode} \| \d+/\d+ \| ", md, re.M), mode   # its robustness row
+        # every mode's time responses ran with its generated C, every lane bit-exact
+        assert re.search(rf"{mode}: 10 Monte Carlo plants and \d+ corners \([\d,]+ closed-loop "
+                         r"runs, [\d,]+ controller steps\), every lane bit-exact", r.out), r.out
+    assert "C in the loop, each mode's controller" in md
     png = (out / "mission.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
     assert (out / "index.html").read_text().count("<table>") == 3
@@ -330,3 +334,22 @@ def test_mission_figure_lines_and_shading(sb: SupervisorBuild) -> None:
     # the hover failure is inside the first 400 steps: hover and hover_q both shaded
     assert rep.modes["hover"]["share"] > 0 and rep.modes["hover_q"]["share"] > 0
     assert np.isnan(rep.modes["forward"]["speed_error_max"])
+
+
+def test_report_of_a_supervisor_fails_on_a_lane_that_differs(sb: SupervisorBuild) -> None:
+    """The mission report's C-in-the-loop verdict can fail: a mode's tally with a lane that
+    differed makes c_bit_exact False and the sentence say so (the CLI then exits 1)."""
+    import dataclasses
+
+    from cdmgen.report.mission import c_bit_exact, c_in_the_loop, mode_robustness
+
+    rob = mode_robustness(sb, monte_carlo=0)
+    for r in rob.values():
+        assert r is not None and r.c_tally is not None and r.c_tally.bit_exact
+    rep = type("R", (), {"robust": rob})()
+    assert c_bit_exact(rep)  # type: ignore[arg-type]
+    r0 = rob["hover"]
+    assert r0 is not None and r0.c_tally is not None
+    r0.c_tally = dataclasses.replace(r0.c_tally, mismatched=1, examples=["lane 3 step 7"])
+    assert not c_bit_exact(rep)  # type: ignore[arg-type]
+    assert "1 of" in c_in_the_loop(rob) and "DIFFER" in c_in_the_loop(rob)

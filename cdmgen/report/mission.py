@@ -8,7 +8,8 @@ Metrics per phase are verify's (:func:`cdmgen.verify.mission._phase_figures`); p
 time in the mode, the largest speed error, attitude and command while in it. Robustness per
 mode is the single-controller report's study (:func:`cdmgen.report.study.robust`: the corner
 grid and the Monte Carlo draw of ``report`` on each mode's controller, on its condition's
-plant, float64 loop model).
+plant; stability and damping from the float64 loop's eigenvalues, the time responses with the
+mode's generated C in the loop, every lane bit-exact against the batch reference).
 """
 
 from __future__ import annotations
@@ -149,15 +150,47 @@ def mission_figure(sb: SupervisorBuild, fl: MissionFlight, fam: PlantFamily) -> 
 
 def mode_robustness(sb: SupervisorBuild, monte_carlo: int | None = None
                     ) -> dict[str, Robust | None]:
-    """Each mode's controller's robustness study (the report's, float64 loop model)."""
+    """Each mode's controller's robustness study, the single-controller report's.
+
+    The time responses run with the mode's controller's generated C in the loop (its own
+    build: the IR and the template body that the supervisor's mode step is rendered from),
+    every lane compared bit for bit with the batch reference (``Robust.c_tally``).
+    """
     sup = sb.config.supervisor
     assert sup is not None
     out = {}
     for m, res in zip(sup.modes, sb.modes, strict=True):
         v = Variant(m.name, sb.config.source.name, m.config, res)
         study = plan(m.config, [v], monte_carlo)
-        out[m.name] = robust(v, study, with_c=False)
+        out[m.name] = robust(v, study, with_c=True)
     return out
+
+
+def c_in_the_loop(rob: dict[str, Robust | None]) -> str:
+    """One sentence: how many plants ran with each mode's C and whether all lanes matched."""
+    parts = []
+    for name, r in rob.items():
+        if r is None:
+            continue
+        t = r.c_tally
+        if t is None:
+            parts.append(f"{name}: the generated C did not run ({r.c_note or 'not asked'}); "
+                         "the float64 loop model ran the time responses")
+            continue
+        verdict = ("every lane bit-exact against the batch reference" if t.bit_exact
+                   else f"{t.mismatched} of {t.lanes:,} lanes DIFFER from the batch reference "
+                        f"(first: {'; '.join(t.examples)})")
+        parts.append(f"{name}: {t.plants:,} Monte Carlo plants and {t.corners:,} corners "
+                     f"({t.lanes:,} closed-loop runs, {t.steps:,} controller steps), {verdict}")
+    if not parts:
+        return "C in the loop: nothing perturbed, no robustness study."
+    return "C in the loop, each mode's controller: " + "; ".join(parts) + "."
+
+
+def c_bit_exact(rep: MissionReport) -> bool:
+    """False when a lane run with a mode's C differed from the reference."""
+    return all(r.c_tally.bit_exact for r in rep.robust.values()
+               if r is not None and r.c_tally is not None and r.c_tally.lanes)
 
 
 def _robust_rows(rob: dict[str, Robust | None]) -> tuple[tuple[str, ...], ...]:
@@ -203,6 +236,7 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     sw = "; ".join(f"{k * t:.2f} s {a} -> {d}" for k, a, d in fl.switches) or "none"
     rep.verdicts["mission"] = (f"mission: {fl.steps} steps, {len(fl.switches)} switches, modes "
                                f"visited {', '.join(n for n in names if per_mode[n]['share'])}")
+    rep.verdicts["c_loop"] = c_in_the_loop(rob)
     phase_t = Table(("phase", "from [s]", "to [s]", "max abs(u - u_ref)", "at the end",
                      "max abs(theta) [rad]", "max abs(phi) [rad]", "peak abs(command)", "modes"),
                     tuple((p.name, f"{p.start:g}", f"{p.end:g}", num(p.speed_error_max),
@@ -227,8 +261,11 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
         Section("Metrics per mode", ("While the mode was active in the mission.",),
                 tables=(mode_t,)),
         Section("Robustness per mode", ("Each mode's controller on its condition's plant, "
-                                        "the report's corner grid and Monte Carlo draw "
-                                        "(float64 loop model).",), tables=(rob_t,)),
+                                        "the report's corner grid and Monte Carlo draw; "
+                                        "stability and damping from the float64 loop's "
+                                        "eigenvalues, the time responses with the mode's "
+                                        "generated C in the loop.", rep.verdicts["c_loop"]),
+                tables=(rob_t,)),
     ]
     title = f"cdmgen report: {sb.ir.name} (supervisor, {len(names)} modes)"
     rep.files["index.html"] = render_html(title, sections).encode()
@@ -236,4 +273,5 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     return rep
 
 
-__all__ = ["MissionReport", "make_mission_report", "mission_figure", "mode_robustness"]
+__all__ = ["MissionReport", "c_bit_exact", "c_in_the_loop", "make_mission_report",
+           "mission_figure", "mode_robustness"]
