@@ -9,6 +9,7 @@ these and nothing of each other.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -171,7 +172,17 @@ def step_metrics(num: Poly, den: Poly) -> StepMetrics:
     -------
     StepMetrics
         All None when the response has no finite non-zero final value.
+
+    Notes
+    -----
+    Memoised on the exact polynomials (a pure function of them): a design's warnings, its
+    summary and its JSON ask for the same responses (0.1 s each on a loop of degree 20).
     """
+    return _step_metrics(tuple(num), tuple(den))
+
+
+@functools.lru_cache(maxsize=1024)
+def _step_metrics(num: Poly, den: Poly) -> StepMetrics:
     import control
 
     none = StepMetrics(None, None, None, None)
