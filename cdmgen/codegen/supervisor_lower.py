@@ -215,19 +215,27 @@ def with_selftest(ir: SupervisorIR) -> SupervisorIR:
         k = _path(ir, s.mode, want)
         if k is None:
             break
-        t = ir.transitions[k]
-        for step in range(t.dwell + 2):
-            v = rng.standard_normal(ir.nv) * 0.01
-            _drive(ir, t, v, step > 0)
-            before = s.mode
-            run(v, False)
-            if s.mode != before:
-                break
+        _take(ir, ir.transitions[k], s, rng, run)
     if ir.rate_limit is not None:
         _rate_drive(ir, ref, s, rng, run)
     for j in range(6):
         run(rng.standard_normal(ir.nv) * 0.01, j == 2)
     return ir.with_selftest(tuple(ins), tuple(outs), tuple(modes), tuple(corrupt))
+
+
+def _take(ir: SupervisorIR, t: Any, s: Any, rng: np.random.Generator, run: Any) -> None:
+    """Self-test steps that take transition ``t`` from the current mode.
+
+    Small random inputs with its guard driven true (after the first step), until the mode
+    changes or its dwell has passed.
+    """
+    for step in range(t.dwell + 2):
+        v = rng.standard_normal(ir.nv) * 0.01
+        _drive(ir, t, v, step > 0)
+        before = s.mode
+        run(v, False)
+        if s.mode != before:
+            break
 
 
 #: the largest number of steps the self-test spends waiting for a rate limit's window to end
@@ -252,14 +260,7 @@ def _rate_drive(ir: SupervisorIR, ref: SupervisorReference, s: Any, rng: np.rand
     want = set(range(ir.nt))
     k = _path(ir, s.mode, want)
     if k is not None:
-        t = ir.transitions[k]
-        for step in range(t.dwell + 2):
-            v = rng.standard_normal(ir.nv) * 0.01
-            _drive(ir, t, v, step > 0)
-            before = s.mode
-            run(v, False)
-            if s.mode != before:
-                break
+        _take(ir, ir.transitions[k], s, rng, run)
     base = rng.standard_normal(ir.nv)
 
     def moves(scale: float) -> bool:
