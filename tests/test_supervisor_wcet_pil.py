@@ -315,7 +315,7 @@ def test_report_of_a_supervisor(tmp_path: Path) -> None:
         assert re.search(rf"^\| {mode} \| \d+/\d+ \| ", md, re.M), mode   # its robustness row
         # every mode's time responses ran with its generated C, every lane bit-exact
         assert re.search(rf"{mode}: 10 Monte Carlo plants and \d+ corners \([\d,]+ closed-loop "
-                         r"runs, [\d,]+ controller steps\), every lane bit-exact", r.out), r.out
+                         r"runs, [\d,]+ controller steps\), every lane was bit-exact", r.out), r.out
     assert "C in the loop, each mode's controller" in md
     png = (out / "mission.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000

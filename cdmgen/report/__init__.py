@@ -452,9 +452,7 @@ def c_in_the_loop(rep: Report) -> str:
             notes.append(f"{v.label}: the generated C did not run ({r.c_note or 'not asked'}); "
                          "the float64 loop model ran the time responses")
             continue
-        verdict = ("every lane was bit-exact against the batch reference" if t.bit_exact
-                   else f"{t.mismatched} of {t.lanes:,} lanes DIFFER from the batch "
-                        f"reference (first: {'; '.join(t.examples)})")
+        verdict = t.verdict()
         parts.append(f"{v.label}: {t.plants:,} Monte Carlo plants and {t.corners:,} corners "
                      f"ran with the generated C in the loop ({t.lanes:,} closed-loop runs, "
                      f"{t.steps:,} controller steps in {t.seconds:.1f} s, "

@@ -65,6 +65,13 @@ class CTally:
         """Controller steps per second with the C in the loop and bit-for-bit checking."""
         return self.steps / self.seconds if self.seconds > 0 else float("nan")
 
+    def verdict(self) -> str:
+        """``every lane was bit-exact ...`` or how many lanes differ and where, first."""
+        if self.bit_exact:
+            return "every lane was bit-exact against the batch reference"
+        return (f"{self.mismatched} of {self.lanes:,} lanes DIFFER from the batch reference "
+                f"(first: {'; '.join(self.examples)})")
+
 
 class CLoop:
     """A variant's generated C, compiled and loaded, for batches of perturbed plants.

@@ -177,11 +177,9 @@ def c_in_the_loop(rob: dict[str, Robust | None]) -> str:
             parts.append(f"{name}: the generated C did not run ({r.c_note or 'not asked'}); "
                          "the float64 loop model ran the time responses")
             continue
-        verdict = ("every lane bit-exact against the batch reference" if t.bit_exact
-                   else f"{t.mismatched} of {t.lanes:,} lanes DIFFER from the batch reference "
-                        f"(first: {'; '.join(t.examples)})")
         parts.append(f"{name}: {t.plants:,} Monte Carlo plants and {t.corners:,} corners "
-                     f"({t.lanes:,} closed-loop runs, {t.steps:,} controller steps), {verdict}")
+                     f"({t.lanes:,} closed-loop runs, {t.steps:,} controller steps), "
+                     f"{t.verdict()}")
     if not parts:
         return "C in the loop: nothing perturbed, no robustness study."
     return "C in the loop, each mode's controller: " + "; ".join(parts) + "."
