@@ -40,6 +40,7 @@ from .mission_plant import (
     phases,
     plant_family,
     speed_reference,
+    step_inputs,
 )
 from .mission_rate import RateCheck, RateFigures
 from .mission_state import _describe, _float_bits, _light_copy, c_snapshot, ref_snapshot
@@ -289,12 +290,7 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     since = -1  # steps since the last switch (-1: none yet)
     for k in range(n):
         y = family.c @ x
-        meas = [f(y[i]) for i in y_idx]
-        for i_fail, k0, k1 in windows:
-            if k0 <= k < k1:
-                meas[i_fail] = f(np.nan)
-        refs = [f(0.0)] * ir.nr
-        refs[i_ref] = f(uref[k])
+        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
         for i, v in enumerate(meas):

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,6 +72,43 @@ def failure_windows(m: MissionSpec, sample_time: float) -> list[tuple[str, int, 
         k0 = round((m.phase_times()[f.phase][0] + f.at) / sample_time)
         out.append((f.signal, k0, k0 + round(f.length / sample_time)))
     return out
+
+
+def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int, int]],
+                i_ref: int, uref: Array, nr: int, real: Any) -> tuple[list[Any], list[Any]]:
+    """The supervisor's references and measurements at mission step ``k``.
+
+    Parameters
+    ----------
+    k : int
+        The step.
+    y : ndarray
+        The plant's outputs at the step (float64).
+    y_idx : list of int
+        Per measurement of the supervisor, its index in ``y``.
+    windows : list of (int, int, int)
+        Per sensor failure: the measurement's index and the steps ``[k0, k1)`` it reads NaN.
+    i_ref : int
+        Index of the speed reference among the references (the others are 0).
+    uref : ndarray
+        The speed reference per step [unit of ``u``].
+    nr : int
+        Number of references.
+    real : type
+        The target type (``numpy.float32`` or ``numpy.float64``).
+
+    Returns
+    -------
+    refs, meas : list
+        The values in the target type.
+    """
+    meas = [real(y[i]) for i in y_idx]
+    for i, k0, k1 in windows:
+        if k0 <= k < k1:
+            meas[i] = real(np.nan)
+    refs = [real(0.0)] * nr
+    refs[i_ref] = real(uref[k])
+    return refs, meas
 
 
 @dataclass(frozen=True)

@@ -53,13 +53,19 @@ from ..codegen.supervisor_ir import (
     SupervisorIR,
 )
 from ..codegen.supervisor_ref import SupervisorReference, SupState
-from ..verify.mission_plant import SPEED, failure_windows, plant_family, speed_reference
+from ..verify.mission_plant import (
+    SPEED,
+    failure_windows,
+    plant_family,
+    speed_reference,
+    step_inputs,
+)
 from ..verify.mission_state import _float_bits, ref_snapshot
 from .cross import CrossBuild, cross_build
 from .cycles import CYCLE_MODEL
 from .emulator import Analyzer, Emulator, Image, PathCost, branch_points, callees, static_bound
 from .inputs import UINT32_MAX, Start, branch_runs, random_runs, search_runs
-from .m4 import frame_budget, library_frames, status_text, unknown_frames
+from .m4 import Tally, frame_budget, library_frames, status_text, unknown_frames
 from .reset_walk import part_bounds, unordered_only
 from .result import WcetResult
 from .target import ARENA_BYTES, Layout
@@ -323,12 +329,7 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     out = MissionFlight()
     for k in range(n):
         y = fam.c @ x
-        meas = [f(y[i]) for i in y_idx]
-        for i, k0, k1 in windows:
-            if k0 <= k < k1:
-                meas[i] = f(np.nan)
-        refs = [f(0.0)] * ir.nr
-        refs[i_ref] = f(uref[k])
+        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
         out.states.append(_copy(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
         before = st.mode
@@ -1014,19 +1015,10 @@ class _Class:
 
 
 @dataclass
-class _Tally:
+class _Tally(Tally):
+    """A single controller's per-step figures, plus per step class and refused switches."""
+
     classes: dict[str, _Class] = field(default_factory=dict)
-    instructions: list[int] = field(default_factory=list)
-    cycles: list[int] = field(default_factory=list)
-    outcomes: set[tuple[int, str]] = field(default_factory=set)
-    stack: int = 0
-    worst: tuple[int, int] = (-1, -1)
-    worst_where: dict[str, Any] = field(default_factory=dict)
-    most: int = -1
-    most_where: dict[str, Any] = field(default_factory=dict)
-    mismatches: list[str] = field(default_factory=list)
-    steps: int = 0
-    unclassified: int = 0
     refused: int = 0
 
 
