@@ -42,7 +42,8 @@ from cdmgen.report import perturb
 from cdmgen.report.study import inputs
 from cdmgen.report.variants import load_variants
 from cdmgen.verify import load_generated
-from cdmgen.verify.batch import LaneInputs, LanePlants, run
+from cdmgen.verify.batch import run
+from cdmgen.verify.lanes import LaneInputs, LanePlants
 from cdmgen.verify.loop import CController, RefController, compare, simulate
 from cdmgen.verify.scenarios import build_scenarios
 

@@ -15,16 +15,9 @@ from cdmgen.codegen.reference import Reference
 from cdmgen.codegen.reference_batch import BatchReference
 from cdmgen.config.core import load_config
 from cdmgen.verify import load_generated
-from cdmgen.verify.batch import (
-    CBatch,
-    LaneInputs,
-    LanePlants,
-    RefBatch,
-    run,
-    run_scenarios,
-    scenario_lanes,
-)
+from cdmgen.verify.batch import run, run_scenarios, scenario_lanes
 from cdmgen.verify.compile import CModule
+from cdmgen.verify.lanes import CBatch, LaneInputs, LanePlants, RefBatch
 from cdmgen.verify.loop import RefController, Scenario, bits, simulate
 from cdmgen.verify.scenarios import build_scenarios
 
@@ -221,7 +214,7 @@ def test_batch_driver_source_is_shipped() -> None:
 
 def test_plant_kernels_agree_bit_for_bit(r50_c: CModule) -> None:
     """C and numpy lane kernels = the scalar plant, shared and per-lane matrices, non-finite."""
-    from cdmgen.verify.batch import PlantMaps
+    from cdmgen.verify.lanes import PlantMaps
     from cdmgen.verify.plant import affine
 
     rng = np.random.default_rng(3)
@@ -358,7 +351,8 @@ def test_replay_of_a_block_reports_a_moved_record_at_its_step(r50: BuildResult,
     """The replay's passes of many steps (each from the C's recorded state before it) find a
     record moved by one ulp inside a block at exactly that step and lane."""
     from cdmgen.verify import block
-    from cdmgen.verify.batch import PlantMaps, _Checker
+    from cdmgen.verify.checker import Checker
+    from cdmgen.verify.lanes import PlantMaps
 
     ir = r50.ir
     scs, _ = build_scenarios(r50)
@@ -383,7 +377,7 @@ def test_replay_of_a_block_reports_a_moved_record_at_its_step(r50: BuildResult,
         old = block.REPLAY_LANES
         block.REPLAY_LANES = per
         try:
-            check = _Checker(ir, lanes)
+            check = Checker(ir, lanes)
             block.replay(RefBatch(ir, lanes), rec, 0, nb, check)
         finally:
             block.REPLAY_LANES = old

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from cdmgen.build import float64_variant, plant_indices
+from cdmgen.codegen.sizing import nominal_inputs
 from cdmgen.config.core import load_config
 from cdmgen.report import Report, batch, make_report, perturb, write_report
 from cdmgen.report.compare import Described, pitch_rate_claims, rank
@@ -19,7 +20,7 @@ from cdmgen.report.progress import Progress
 from cdmgen.report.study import robust
 from cdmgen.report.variants import Variant, load_variants
 from cdmgen.verify.loop import RefController, Scenario, simulate
-from cdmgen.verify.scenarios import nominal_inputs, perturbed_plants
+from cdmgen.verify.scenarios import perturbed_plants
 
 from .conftest import EXAMPLES, run_cli
 

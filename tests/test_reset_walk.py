@@ -20,7 +20,7 @@ from cdmgen.build_supervisor import build_supervisor
 from cdmgen.codegen.supervisor_ref import SupervisorReference
 from cdmgen.config.core import load_config
 from cdmgen.wcet.reset_walk import FP_RESULTS, cond_holds, improving_part, part_bounds
-from cdmgen.wcet.supervisor import walk_outcomes
+from cdmgen.wcet.sup_walk import walk_outcomes
 
 from .conftest import CASES
 

@@ -410,7 +410,7 @@ def test_mission_models_the_computation_delay(sb: SupervisorBuild, tmp_path: Pat
     period late, in verify's C flight and in the reference flight (wcet's, PIL's, the
     report's); without it, at once. Each flight's outputs are replayed on the plant family
     with the commands shifted by 0 and by 1 step: exactly one shift reproduces them."""
-    from cdmgen.wcet.supervisor import fly_mission
+    from cdmgen.verify.mission_flight import fly_mission
 
     old = "discretization: {method: tustin, sample_time: 0.01}"
     assert old in TEXT

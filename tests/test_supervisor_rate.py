@@ -328,14 +328,12 @@ def test_wcet_rate_family_drives_every_outcome_of_the_limiter(sb: SupervisorBuil
     outcome of the limiter's code (name_clamp_, name_limit_, the window in name_step)
     driven, the limiter's mode dispatch reported unreachable (the mode is valid there)."""
     require_tool("arm-none-eabi-gcc")
+    from cdmgen.verify.mission_flight import fly_mission
     from cdmgen.wcet.cross import cross_build
     from cdmgen.wcet.emulator import Emulator, Image, branch_points, callees
-    from cdmgen.wcet.supervisor import (
-        EmulatedSupervisor,
-        _dispatch_after_switch,
-        fly_mission,
-        run_supervisor,
-    )
+    from cdmgen.wcet.sup_target import EmulatedSupervisor
+    from cdmgen.wcet.sup_unreachable import _dispatch_after_switch
+    from cdmgen.wcet.supervisor import run_supervisor
     from cdmgen.wcet.supervisor_rate import rate_limit_runs
 
     name = sb.ir.name

@@ -18,15 +18,11 @@ import pytest
 
 from cdmgen.build_supervisor import SupervisorBuild, build_supervisor
 from cdmgen.config.core import load_config
+from cdmgen.verify.mission_flight import fly_mission
 from cdmgen.wcet import measure_supervisor_build
 from cdmgen.wcet.result import WcetResult
-from cdmgen.wcet.supervisor import (
-    EmulatedSupervisor,
-    SupRun,
-    fly_mission,
-    replay,
-    run_supervisor,
-)
+from cdmgen.wcet.sup_target import EmulatedSupervisor, SupRun, replay
+from cdmgen.wcet.supervisor import run_supervisor
 
 from .conftest import CASES, EXAMPLES, require_tool, run_cli
 
@@ -122,7 +118,7 @@ def test_wcet_supervisor_mode_logic_covered(sb: SupervisorBuild, wr: WcetResult)
 def test_reset_walk_outcomes(sb: SupervisorBuild) -> None:
     """The walk's outcomes named as the C takes them, and the family driving each of them."""
     from cdmgen.wcet.reset_walk import part_bounds
-    from cdmgen.wcet.supervisor import WALK_OUTCOMES, reset_walk_runs, walk_outcomes
+    from cdmgen.wcet.sup_walk import WALK_OUTCOMES, reset_walk_runs, walk_outcomes
 
     r = np.float32
     assert walk_outcomes(r, r(0.25), r(0.5)) == {"first guess exact"}
@@ -178,10 +174,12 @@ def test_nan_only_outcomes_run_only_on_a_nan_walk(tmp_path: Path) -> None:
     overflow); and where part is bounded, no run executes it.
     """
     from cdmgen.codegen.supervisor_ref import SupervisorReference
+    from cdmgen.verify.mission_flight import copy_state as _copy
     from cdmgen.wcet.cross import cross_build
     from cdmgen.wcet.emulator import Emulator, Image, branch_points
     from cdmgen.wcet.reset_walk import part_bounds
-    from cdmgen.wcet.supervisor import _copy, reset_walk_runs, walk_nan_outcome, walk_outcomes
+    from cdmgen.wcet.sup_unreachable import walk_nan_outcome
+    from cdmgen.wcet.sup_walk import reset_walk_runs, walk_outcomes
 
     require_tool("arm-none-eabi-gcc")
     sb = build_supervisor(load_config(EXAMPLES / "r50_mission.yaml"))

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from cdmgen.build import build, plant_indices
+from cdmgen.codegen.sizing import linear_run, nominal_inputs, round_down, round_up, time_scale
 from cdmgen.config.core import load_config
 from cdmgen.verify import outcome
-from cdmgen.verify.defaults import linear_run, round_down, round_up, time_scale
 from cdmgen.verify.loop import RefController, simulate
-from cdmgen.verify.scenarios import build_scenarios, nominal_inputs
+from cdmgen.verify.scenarios import build_scenarios
 
 from .conftest import EXAMPLES, run_cli
 from .verify_plants import FOPI, LOST, MSD, PLANTS, SERVO, _config, _rows

@@ -126,7 +126,7 @@ class DisturbanceSpec:
 class FaultTimes:
     """When and how long verify's faults act [s] (``verify.faults``).
 
-    ``None``: sized to the design (see :mod:`cdmgen.verify.defaults`).
+    ``None``: sized to the design (see :mod:`cdmgen.codegen.sizing`).
     """
 
     dropout_at: float = 25.0
@@ -145,7 +145,7 @@ class VerifySpec:
     """Closed-loop verification scenarios (``verify``).
 
     Every value the config does not give is sized to the design when the build is made
-    (:func:`cdmgen.verify.defaults.sized_to`); the defaults below are placeholders until
+    (:func:`cdmgen.codegen.sizing.sized_to`); the defaults below are placeholders until
     then, except ``random_steps`` and ``seed``.
 
     Attributes

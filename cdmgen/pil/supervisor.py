@@ -4,11 +4,11 @@ The supervisor module is cross-built with ``c_runtime/pil_main.c`` compiled with
 ``-DCDMGEN_PIL_SUPERVISOR=1``: each reply carries the step's commands, the mode and the
 whole ``name_state_t`` (every mode's controller, the command in force, the dwell counters,
 the mode, the status) as the board laid it out. The host flies the config's mission
-(:func:`cdmgen.wcet.supervisor.fly_mission`: the conditions' plants interpolated in speed,
+(:func:`cdmgen.verify.mission_flight.fly_mission`: the conditions' plants interpolated in speed,
 the sensor failures) with the board's commands driving the plant and the supervisor
 reference in lockstep; every step's commands and state, mode included, must equal the
 reference's bit for bit. The hello's state size must equal the layout the host decodes
-(:class:`cdmgen.wcet.supervisor.SupLayout`).
+(:class:`cdmgen.wcet.sup_target.SupLayout`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from ..build_supervisor import SupervisorBuild
 from ..codegen.filters import c_macro
 from ..errors import CheckFailed
 from ..resources import c_runtime_dir
+from ..verify.mission_flight import Snapshot, fly_mission
 from ..wcet.cross import CrossBuild, cross_build
-from ..wcet.supervisor import Snapshot, SupLayout, decode_state, fly_mission
+from ..wcet.sup_target import SupLayout, decode_state
 from . import PilResult, PilScenario
 from .boards import CPUID_M4, CPUID_MASK, MVFR0_FPV4_SP, Board, board, check_transport
 from .firmware import PIL_MAIN

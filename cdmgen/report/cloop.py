@@ -18,8 +18,9 @@ from numpy.typing import NDArray
 
 from ..build import BuildResult, plant_indices
 from ..verify import load_generated
-from ..verify.batch import LaneInputs, LanePlants, run
+from ..verify.batch import run
 from ..verify.compile import CModule
+from ..verify.lanes import LaneInputs, LanePlants
 
 Array = NDArray[np.float64]
 

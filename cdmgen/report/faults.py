@@ -32,9 +32,10 @@ from numpy.typing import NDArray
 
 from ..build import BuildResult, plant_indices
 from ..codegen.ir import ControllerIR
+from ..codegen.sizing import nominal_inputs
 from ..verify import JitterPoint, fault_figures, jitter_study
 from ..verify.loop import RefController, Scenario, Trace, simulate
-from ..verify.scenarios import fault_scenarios, nominal_inputs, tracked_output
+from ..verify.scenarios import fault_scenarios, tracked_output
 from .variants import Variant
 
 Array = NDArray[np.float64]

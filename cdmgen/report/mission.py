@@ -1,6 +1,7 @@
 """``cdmgen report`` of a supervisor config: the mission, metrics per mode and phase, robustness.
 
-The mission is flown as ``cdmgen verify`` flies it (:func:`cdmgen.wcet.supervisor.fly_mission`:
+The mission is flown as ``cdmgen verify`` flies it
+(:func:`cdmgen.verify.mission_flight.fly_mission`:
 the conditions' plants interpolated in speed, the sensor failures), here by the supervisor
 reference (verify proves the C equal to it bit for bit). The figure shows the speed and its
 reference, the attitude (theta, phi) and the four commands, with the mode timeline shaded.
@@ -23,9 +24,10 @@ from matplotlib.figure import Figure
 
 from ..build_supervisor import SupervisorBuild
 from ..codegen.writer import write_tree
-from ..verify.mission import PhaseFigures, _phase_figures, _Run
+from ..verify.mission import _phase_figures, _Run
+from ..verify.mission_flight import MissionFlight, fly_mission
 from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
-from ..wcet.supervisor import MissionFlight, fly_mission
+from ..verify.mission_result import PhaseFigures
 from . import MARKER_TEXT
 from .figures import save
 from .page import Section, Table, num, render_html, render_markdown

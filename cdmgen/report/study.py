@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..codegen.sizing import doublet, nominal_inputs, times
 from ..config.core import BuiltinPlant
 from ..design import Design
 from ..errors import CheckFailed
-from ..verify.loop import doublet
-from ..verify.scenarios import nominal_inputs, times, tracked_output
+from ..verify.scenarios import tracked_output
 from . import batch, perturb
 from .cloop import CLoop, CTally
 from .metrics import disturbance_metrics, step_metrics

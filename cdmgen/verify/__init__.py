@@ -21,6 +21,7 @@ from ..build import BuildResult, plant_indices
 from ..codegen.discretize import sampled_data_check
 from ..codegen.ir import ControllerIR
 from ..codegen.lower import rounded
+from ..codegen.sizing import linear_run, nominal_inputs
 from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
@@ -279,9 +280,6 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
     CheckFailed
         ``src_dir`` holds the C of another IR.
     """
-    from .defaults import linear_run
-    from .scenarios import nominal_inputs
-
     ir = res.ir
     with tempfile.TemporaryDirectory(prefix="cdmgen-verify-") as tmp:
         mod, where = load_generated(res, src_dir, Path(tmp))

@@ -20,11 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..codegen.reference_batch import BatchState
+from .checker import Checker
+from .lanes import CBatch, RefBatch, _uint
 
 if TYPE_CHECKING:
     from collections.abc import Callable
-
-    from .batch import CBatch, RefBatch, _Checker
 
 Lanes = NDArray[Any]
 
@@ -32,10 +32,6 @@ Lanes = NDArray[Any]
 BLOCK_BYTES = 24 << 20
 #: At most this many steps per block.
 BLOCK_STEPS = 256
-
-
-def _uint(dtype: Any) -> Any:
-    return np.uint32 if np.dtype(dtype).itemsize == 4 else np.uint64
 
 
 @dataclass
@@ -105,7 +101,7 @@ def block_steps(cb: CBatch, reference: bool, limit: int) -> int:
 REPLAY_LANES = 20_000
 
 
-def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
+def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: Checker,
            tamper: Callable[[int, str, Lanes, Any], None] | None = None) -> None:
     """Step the reference on the block's recorded inputs and compare every step with the C.
 
@@ -131,7 +127,7 @@ def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
         Step number of the block's first step.
     nb : int
         Steps in the block.
-    check : _Checker
+    check : Checker
         Records each lane's first mismatch.
     tamper : callable, optional
         For tests: ``tamper(k, "ref", v, rb)`` before the reference's step ``k``, with that

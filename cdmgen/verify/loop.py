@@ -333,22 +333,6 @@ def _hex(t: tuple[int, ...]) -> str:
     return "(" + ", ".join("nan" if v < 0 else hex(v) for v in t) + ")"
 
 
-def doublet(times: Array, start: float, width: float, amp: float) -> Array:
-    """Unit doublet: +amp on [start, start+width), -amp on [start+width, start+2 width)."""
-    out = np.zeros_like(times)
-    out[(times >= start - 1e-12) & (times < start + width - 1e-12)] = amp
-    out[(times >= start + width - 1e-12) & (times < start + 2 * width - 1e-12)] = -amp
-    return out
-
-
-def pulse(times: Array, at: float, width: float, area: float, t: float) -> Array:
-    """Rectangular pulse of ``area`` over ``width`` (at least one sample) from ``at``."""
-    w = max(width, t)
-    out = np.zeros_like(times)
-    out[(times >= at - 1e-12) & (times < at + w - 1e-12)] = area / w
-    return out
-
-
 def any_nan(x: Any) -> bool:
     """True when a float is NaN."""
     return isinstance(x, float) and math.isnan(x)

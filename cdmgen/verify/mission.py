@@ -26,13 +26,17 @@ from typing import Any
 
 import numpy as np
 
+from ..build import plant_indices
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import exact_reset_exists
 from ..codegen.render import render
+from ..codegen.sizing import nominal_inputs
 from ..codegen.supervisor_ir import STATUS_INVALID_MODE
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..errors import CheckFailed, ConfigError
+from .batch import run_scenarios
 from .compile import CModule, load
+from .loop import Scenario
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -43,113 +47,12 @@ from .mission_plant import (
     step_inputs,
 )
 from .mission_rate import RateCheck, RateFigures
+from .mission_result import MissionResult, ModeScenario, PhaseFigures, Switch
 from .mission_state import _describe, _float_bits, _light_copy, c_snapshot, ref_snapshot
 
 #: the mission must end within this share of the cruise speed of its final reference
 END_SPEED_SHARE = 0.05
 NOMINAL = ("doublet + impulse", "reset mid-run (bumpless)")
-
-
-@dataclass(frozen=True)
-class Switch:
-    """A transition taken in the mission.
-
-    Attributes
-    ----------
-    step : int
-        The step it was taken in (0-based).
-    time : float
-        [s].
-    src, dst, guard : str
-        Modes and the guard's text.
-    jump : float
-        Largest |command at the switch - command in force| over the commands.
-    ulps : int
-        The same in units in the last place of the target type.
-    exact_possible : bool
-        An exact hand-over exists for every command (else the nearest value is the promise).
-    grid_ulps : float
-        The jump in units of the spacing of the sum the held command is rebuilt in (the
-        larger of the rest of the command and the command itself): at most 1 when the
-        nearest value was taken.
-    """
-
-    step: int
-    time: float
-    src: str
-    dst: str
-    guard: str
-    jump: float
-    ulps: int
-    exact_possible: bool
-    grid_ulps: float = 0.0
-
-
-@dataclass(frozen=True)
-class PhaseFigures:
-    """Tracking in one phase: largest and final speed error, attitude, mode time shares."""
-
-    name: str
-    start: float
-    end: float
-    speed_error_max: float
-    speed_error_end: float
-    theta_max: float
-    phi_max: float
-    peak_command: float
-    modes: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class ModeScenario:
-    """One of today's scenarios run on one mode's controller alone."""
-
-    mode: str
-    name: str
-    steps: int
-    bit_exact: bool
-    first_mismatch: str
-
-
-@dataclass(frozen=True)
-class MissionResult:
-    """Everything the mission verification measured (``text()`` is what verify prints)."""
-
-    name: str
-    dtype: str
-    source: str
-    selftest: int
-    steps: int
-    bit_exact: bool
-    first_mismatch: str
-    plant: str
-    switches: tuple[Switch, ...]
-    phases: tuple[PhaseFigures, ...]
-    transitions: tuple[str, ...]
-    taken: tuple[int, ...]
-    seen: tuple[tuple[bool, bool], ...]
-    failures: tuple[str, ...]
-    mode_scenarios: tuple[ModeScenario, ...]
-    notes: tuple[str, ...] = ()
-    rate_limit: RateFigures | None = None
-
-    @property
-    def passed(self) -> bool:
-        """True when every check passed."""
-        return (self.selftest == 0 and self.bit_exact and not self.failures
-                and all(s.bit_exact for s in self.mode_scenarios)
-                and bool(self.mode_scenarios))
-
-    @property
-    def ok(self) -> bool:
-        """Alias of :attr:`passed` (as :class:`~cdmgen.verify.VerifyResult`)."""
-        return self.passed
-
-    def text(self) -> str:
-        """The report ``cdmgen verify`` prints."""
-        from .mission_report import format_mission
-
-        return format_mission(self)
 
 
 # --------------------------------------------------------------------------- C access
@@ -393,11 +296,6 @@ def _phase_figures(sb: SupervisorBuild, run: _Run, family: PlantFamily) -> list[
 
 def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
     """Today's nominal scenarios on each mode's controller alone (its condition's plant)."""
-    from ..build import plant_indices
-    from .batch import run_scenarios
-    from .loop import Scenario
-    from .scenarios import nominal_inputs
-
     out = []
     for m, res in zip(sb.ir.modes, sb.modes, strict=True):
         src = work / f"mode_{m.name}"

@@ -24,8 +24,8 @@ from ..build import BuildResult, float64_variant, plant_indices
 from ..codegen.discretize import discretize
 from ..codegen.ir import ControllerIR
 from ..codegen.lower import lower
+from ..codegen.sizing import LINEAR_SHARE, linear_run, nominal_inputs, times
 from .loop import RefController, Scenario, simulate
-from .scenarios import nominal_inputs, times
 
 Array = NDArray[np.float64]
 
@@ -143,8 +143,6 @@ def linear_amplitude(res: BuildResult) -> BuildResult:
     (half of the nearest limit); the result is the build itself when its nominal run stays
     inside the limits.
     """
-    from .defaults import LINEAR_SHARE, linear_run
-
     ir64 = float64_variant(res)
     if not any(c.high is not None for c in ir64.commands) or not _saturates(res, ir64):
         return res

@@ -22,44 +22,16 @@ from numpy.typing import NDArray
 
 from ..build import BuildResult, plant_indices
 from ..codegen.ir import ControllerIR
+from ..codegen.sizing import doublet, nominal_inputs, times
 from ..errors import DesignError
 from ..plant.core import PlantMatrices
 from ..plant.core import build as build_plant
-from .loop import RefController, Scenario, doublet, pulse, simulate
+from .loop import RefController, Scenario, simulate
 
 Array = NDArray[np.float64]
 
 EXTREMES = (float("nan"), float("inf"), float("-inf"), 1e30, -1e30, 3.4e38, -3.4e38, 1e-40,
             -1e-42, 1e-310, 0.0, -0.0)
-
-
-def times(res: BuildResult) -> Array:
-    """Sample instants [s] of one run."""
-    t = res.ir.sample_time
-    n = round(res.config.verify.duration / t)
-    return np.asarray(np.arange(n) * t, dtype=float)
-
-
-def _disturbance(res: BuildResult, tt: Array) -> Array:
-    v = res.config.verify.disturbance
-    pl = res.design.plant
-    name = v.input or res.controller.commands[0].command
-    out = np.zeros((tt.size, len(pl.inputs)))
-    if name not in pl.inputs:
-        raise DesignError(f"{name!r} is not a plant input ({', '.join(pl.inputs)})",
-                          "verify.disturbance.input")
-    out[:, pl.inputs.index(name)] = pulse(tt, v.time, v.width, v.area, res.ir.sample_time)
-    return out
-
-
-def nominal_inputs(res: BuildResult, amplitude: float | None = None) -> tuple[Array, Array]:
-    """Reference (doublet) and disturbance (pulse) of the nominal scenario."""
-    v = res.config.verify
-    tt = times(res)
-    ref = np.zeros((tt.size, res.ir.nr))
-    amp = v.doublet.amplitude if amplitude is None else amplitude
-    ref[:, 0] = doublet(tt, v.doublet.start, v.doublet.width, amp)
-    return ref, _disturbance(res, tt)
 
 
 def tracked_output(res: BuildResult, j: int = 0) -> str:

@@ -3,7 +3,7 @@
 ``name_reset`` gives each command's reset state the value ``xr`` with ``part + xr`` closest
 to the held command ``h`` (``part``: the rest of the command), starting from ``h - part``
 and moving ``xr`` one ulp at a time (at most 8 moves). Two of the walk's outcomes are rare,
-and :func:`cdmgen.wcet.supervisor.reset_walk_runs` needs them by construction, or a proof
+and :func:`cdmgen.wcet.sup_walk.reset_walk_runs` needs them by construction, or a proof
 that they cannot happen:
 
 - **the walk improving on its first guess.** With ``e = fl(h - part) - (h - part)`` the

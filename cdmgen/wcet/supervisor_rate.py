@@ -32,7 +32,8 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
-from .supervisor import SupRun, _mode_vector, _t, replay
+from .sup_inputs import _mode_vector, _t
+from .sup_target import SupRun, replay
 
 #: the seed of the random directions of the large inputs
 RATE_SEED = 20261217

@@ -1,5 +1,10 @@
 """Verify's scenarios sized to the design, for every ``verify`` value a config does not give.
 
+The build completes the config with these values (:func:`sized_to`, called by
+:func:`cdmgen.build.build`): the C does not depend on them; verify, wcet, PIL and the report
+read them. The nominal scenario's inputs (:func:`nominal_inputs`: the unit doublet and the
+impulse disturbance, see :mod:`cdmgen.verify.scenarios`) are built here for that sizing.
+
 Time scale: ``W`` (the doublet width) is the loop's settling time, ``max(3 tau, 4 / sigma)``
 with ``sigma`` the decay rate of the slowest closed-loop pole (at most ``30 tau``, at least
 50 samples), rounded up to a round number (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8 x 10^k s).
@@ -22,16 +27,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..codegen.discretize import zoh_plant
 from ..config.codegen import DisturbanceSpec, DoubletSpec, FaultTimes, VerifySpec
-
-if TYPE_CHECKING:
-    from ..build import BuildResult
+from ..errors import DesignError
+from .discretize import zoh_plant
+from .result import BuildResult, plant_indices
 
 Array = NDArray[np.float64]
 
@@ -96,8 +99,6 @@ def linear_run(res: BuildResult, ref: Array, dist: Array,
     (ndarray, ndarray)
         Commands (steps, nu) and plant outputs (steps, ny), as verify's loop samples them.
     """
-    from ..build import plant_indices
-
     a, b, c, d = plant if plant is not None else res.design.plant.matrices()
     dc = res.discrete
     phi, gam = zoh_plant(a, b, dc.sample_time)
@@ -153,8 +154,6 @@ def sized_to(res: BuildResult) -> VerifySpec:
         docstring); the saturation step and the stuck time stay None when not given (they
         are chosen when verify runs).
     """
-    from .scenarios import nominal_inputs
-
     v = res.config.verify
     g = v.given
     t = res.ir.sample_time
@@ -223,3 +222,49 @@ def sized_to(res: BuildResult) -> VerifySpec:
             area *= shrink
     return replace(out, doublet=replace(doublet, amplitude=amp),
                    disturbance=replace(dist, area=area if area_given else _t(area)))
+
+
+def doublet(times: Array, start: float, width: float, amp: float) -> Array:
+    """Unit doublet: +amp on [start, start+width), -amp on [start+width, start+2 width)."""
+    out = np.zeros_like(times)
+    out[(times >= start - 1e-12) & (times < start + width - 1e-12)] = amp
+    out[(times >= start + width - 1e-12) & (times < start + 2 * width - 1e-12)] = -amp
+    return out
+
+
+def pulse(times: Array, at: float, width: float, area: float, t: float) -> Array:
+    """Rectangular pulse of ``area`` over ``width`` (at least one sample) from ``at``."""
+    w = max(width, t)
+    out = np.zeros_like(times)
+    out[(times >= at - 1e-12) & (times < at + w - 1e-12)] = area / w
+    return out
+
+
+def times(res: BuildResult) -> Array:
+    """Sample instants [s] of one run."""
+    t = res.ir.sample_time
+    n = round(res.config.verify.duration / t)
+    return np.asarray(np.arange(n) * t, dtype=float)
+
+
+def disturbance(res: BuildResult, tt: Array) -> Array:
+    """The impulse disturbance at the sample instants ``tt``, one column per plant input."""
+    v = res.config.verify.disturbance
+    pl = res.design.plant
+    name = v.input or res.controller.commands[0].command
+    out = np.zeros((tt.size, len(pl.inputs)))
+    if name not in pl.inputs:
+        raise DesignError(f"{name!r} is not a plant input ({', '.join(pl.inputs)})",
+                          "verify.disturbance.input")
+    out[:, pl.inputs.index(name)] = pulse(tt, v.time, v.width, v.area, res.ir.sample_time)
+    return out
+
+
+def nominal_inputs(res: BuildResult, amplitude: float | None = None) -> tuple[Array, Array]:
+    """Reference (doublet) and disturbance (pulse) of the nominal scenario."""
+    v = res.config.verify
+    tt = times(res)
+    ref = np.zeros((tt.size, res.ir.nr))
+    amp = v.doublet.amplitude if amplitude is None else amplitude
+    ref[:, 0] = doublet(tt, v.doublet.start, v.doublet.width, amp)
+    return ref, disturbance(res, tt)
