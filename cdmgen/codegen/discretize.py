@@ -25,8 +25,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .. import exact
-from .realize import Block, MisoTF, ModalTF, modal
+from .. import exact, hiprec
+from .realize import Block, HpBlock, MisoTF, ModalTF, hp_block, modal
 
 Array = NDArray[np.float64]
 
@@ -61,119 +61,156 @@ class DiscreteController:
         return int(self.a.shape[0])
 
 
-def _cx(block: Block) -> complex:
-    return complex(block.a[0, 0], block.a[0, 1] if block.a.shape[0] > 1 else 0.0)
+def _m(z: hiprec.Mp) -> hiprec.MpMatrix:
+    """The 2 x 2 real matrix of a complex number, ``[[Re z, Im z], [-Im z, Re z]]``."""
+    z = hiprec.MP.mpc(z)
+    return [[z.real, z.imag], [-z.imag, z.real]]
 
 
-def _as_complex_matrix(z: complex) -> Array:
-    return np.array([[z.real, z.imag], [-z.imag, z.real]])
+def _pole(h: HpBlock, kind: str) -> hiprec.Mp:
+    """The block's pole: ``a`` read as a complex number (complex) or a scalar (real)."""
+    return hiprec.MP.mpc(h.a[0][0], h.a[0][1]) if kind == "complex" else h.a[0][0]
 
 
-def _tustin_block(b: Block, t: float) -> tuple[Block, Array]:
-    """Bilinear transform of one block (scipy's gbt with alpha = 1/2), plus its D term."""
+def _tustin_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
+    """Bilinear transform of one block (scipy's gbt with alpha = 1/2), plus its D term.
+
+    In high precision from the block's :class:`HpBlock`; ``t`` is the (prewarped) sample
+    time [s].
+    """
+    h = b.high
     k = b.size
-    ima = np.eye(k) - 0.5 * t * b.a
+    half = t / 2
+    ima = hiprec.add(hiprec.eye(k), h.a, -half)
     if b.kind == "complex":
-        p = _cx(b)
-        ad: Array = _as_complex_matrix((1 + 0.5 * t * p) / (1 - 0.5 * t * p))
+        p = _pole(h, b.kind)
+        ad = _m((1 + half * p) / (1 - half * p))
     else:
-        ad = np.asarray(np.linalg.solve(ima, np.eye(k) + 0.5 * t * b.a), dtype=float)
-    if b.kind == "integrator":
-        ad = np.eye(k) + np.triu(ad, 1)  # exactly 1 on the diagonal (an exact result)
-    bd: Array = np.asarray(np.linalg.solve(ima, t * b.b), dtype=float)
-    cd: Array = np.asarray(np.linalg.solve(ima.T, b.c), dtype=float)
-    dd: Array = np.asarray(0.5 * (b.c @ bd), dtype=float)  # scipy gbt: D + alpha C Bd
-    return Block(b.kind, ad, bd, cd, b.pole), dd
+        ad = hiprec.solve(ima, hiprec.add(hiprec.eye(k), h.a, half))
+    if b.kind == "integrator":  # exactly 1 on the diagonal, 0 below (an exact result)
+        ad = [[hiprec.MP.mpf(1) if i == j else x if j > i else hiprec.MP.mpf(0)
+               for j, x in enumerate(r)] for i, r in enumerate(ad)]
+    bd = hiprec.solve(ima, hiprec.scale(h.b, t))
+    cd = [r[0] for r in hiprec.solve(hiprec.transpose(ima), [[x] for x in h.c])]
+    dd = [hiprec.MP.fsum(h.c[i] * bd[i][j] for i in range(k)) / 2 for j in range(len(h.b[0]))]
+    return _block(b.kind, HpBlock(ad, bd, cd), b.pole), dd  # scipy gbt: D + alpha C Bd
 
 
-def _zoh_block(b: Block, t: float) -> tuple[Block, Array]:
+def _zoh_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
     """Zero-order-hold equivalent of one block (exact formulas for the modal forms)."""
+    mp = hiprec.MP
+    h = b.high
     k = b.size
+    nv = len(h.b[0])
+    zero = [mp.mpf(0)] * nv
     if b.kind in ("real", "complex"):
-        p = _cx(b) if b.kind == "complex" else complex(b.a[0, 0])
-        ep = cmath.exp(p * t)
-        gam = (ep - 1) / p if p != 0 else complex(t)
+        p = _pole(h, b.kind)
+        ep = mp.exp(p * t)
+        gam = (ep - 1) / p if p != 0 else t
         if b.kind == "real":
-            return Block(b.kind, np.array([[ep.real]]), gam.real * b.b, b.c.copy(), b.pole), \
-                np.zeros(b.b.shape[1])
-        return Block(b.kind, _as_complex_matrix(ep), _as_complex_matrix(gam) @ b.b, b.c.copy(),
-                     b.pole), np.zeros(b.b.shape[1])
+            return _block(b.kind, HpBlock([[ep]], hiprec.scale(h.b, gam), list(h.c)),
+                          b.pole), zero
+        return _block(b.kind, HpBlock(_m(ep), hiprec.mul(_m(gam), h.b), list(h.c)),
+                      b.pole), zero
     if b.kind == "integrator":
         # nilpotent N: e^{NT} = sum (NT)^i / i!,  int_0^T e^{N s} ds = sum N^i T^{i+1} / (i+1)!
-        ad_i: Array = np.eye(k)
-        gam_i: Array = t * np.eye(k)
-        pw: Array = np.eye(k)
+        ad_i = hiprec.eye(k)
+        gam_i = hiprec.scale(hiprec.eye(k), t)
+        pw = hiprec.eye(k)
         for i in range(1, k):
-            pw = pw @ b.a
-            ad_i = ad_i + pw * t**i / math.factorial(i)
-            gam_i = gam_i + pw * t ** (i + 1) / math.factorial(i + 1)
-        return Block(b.kind, ad_i, gam_i @ b.b, b.c.copy(), b.pole), np.zeros(b.b.shape[1])
-    nv = b.b.shape[1]
-    aug = np.zeros((k + nv, k + nv))
-    aug[:k, :k] = b.a * t
-    aug[:k, k:] = b.b * t
-    e = scipy.linalg.expm(aug)
-    return Block(b.kind, e[:k, :k], e[:k, k:], b.c.copy(), b.pole), np.zeros(nv)
+            pw = hiprec.mul(pw, h.a)
+            ad_i = hiprec.add(ad_i, pw, t**i / math.factorial(i))
+            gam_i = hiprec.add(gam_i, pw, t ** (i + 1) / math.factorial(i + 1))
+        return _block(b.kind, HpBlock(ad_i, hiprec.mul(gam_i, h.b), list(h.c)), b.pole), zero
+    aug = [[x * t for x in ra] + [x * t for x in rb] for ra, rb in zip(h.a, h.b, strict=True)]
+    aug += [[mp.mpf(0)] * (k + nv) for _ in range(nv)]
+    e = hiprec.expm(aug)
+    return _block(b.kind, HpBlock([r[:k] for r in e[:k]], [r[k:] for r in e[:k]], list(h.c)),
+                  b.pole), zero
+
+
+def _block(kind: str, h: HpBlock, pole: complex) -> Block:
+    return hp_block(kind, h, pole)
 
 
 def _normalize(b: Block) -> Block:
     """Rescale a block's states so that its output row is [1, 0, ...] (A keeps its form)."""
     if b.kind == "companion":
         return b
-    c = b.c
+    mp = hiprec.MP
+    h = b.high
+    c = h.c
     k = b.size
+    zero = mp.mpf(0)
     if k == 1:
-        s = np.array([[c[0]]])
+        s = [[c[0]]]
     elif b.kind == "complex":
-        s = np.array([[c[0], c[1]], [-c[1], c[0]]])
+        s = [[c[0], c[1]], [-c[1], c[0]]]
     else:  # integrator Jordan block: upper triangular Toeplitz with first row c
-        s = np.zeros((k, k))
-        for i in range(k):
-            s[i, i:] = c[: k - i]
-    if abs(np.linalg.det(s)) == 0:
+        s = [[c[j - i] if j >= i else zero for j in range(k)] for i in range(k)]
+    try:
+        si = hiprec.inverse(s)
+    except ZeroDivisionError:
         return b
-    si = np.linalg.inv(s)
-    a = s @ b.a @ si
-    if b.kind == "complex":
-        a = _as_complex_matrix(complex(b.a[0, 0], b.a[0, 1]))  # commutes: unchanged exactly
-    elif b.kind == "real":
-        a = b.a.copy()
+    if b.kind == "integrator" and k > 1:  # commutes: unchanged but for rounding
+        a = hiprec.mul(hiprec.mul(s, h.a), si)
+        a = [[mp.mpf(1) if i == j else x if j > i else zero for j, x in enumerate(r)]
+             for i, r in enumerate(a)]
     elif b.kind == "integrator":
-        a = b.a.copy() if k == 1 else np.triu(a)
-        np.fill_diagonal(a, 1.0)
-    cn = np.zeros(k)
-    cn[0] = 1.0
-    return Block(b.kind, a, s @ b.b, cn, b.pole)
+        a = [[mp.mpf(1)]]
+    else:  # a real scalar or a complex number: commutes, unchanged exactly
+        a = [list(r) for r in h.a]
+    cn = [mp.mpf(1)] + [zero] * (k - 1)
+    return _block(b.kind, HpBlock(a, hiprec.mul(s, h.b), cn), b.pole)
 
 
-def _prewarped_time(t: float, prewarp: float | None) -> float:
+def _prewarped_time(t: float, prewarp: float | None) -> hiprec.Mp:
     """Tustin with prewarp at w: s = (w / tan(w T/2)) (z-1)/(z+1), i.e. T_eff = 2 tan(wT/2)/w."""
+    mp = hiprec.MP
     if prewarp is None:
-        return t
-    return 2.0 * math.tan(prewarp * t / 2.0) / prewarp
+        return mp.mpf(t)
+    w = mp.mpf(prewarp)
+    return 2 * mp.tan(w * t / 2) / w
+
+
+def _poly_mul(a: list[hiprec.Mp], b: list[hiprec.Mp]) -> list[hiprec.Mp]:
+    """Product of two polynomials (descending coefficients)."""
+    mp = hiprec.MP
+    out = [mp.mpc(0)] * (len(a) + len(b) - 1)
+    for i, x in enumerate(a):
+        for j, y in enumerate(b):
+            out[i + j] += x * y
+    return out
 
 
 def _matched(tf: MisoTF, t: float) -> ModalTF:
-    """Matched pole-zero equivalent of a MISO transfer function, realized in w = z - 1."""
+    """Matched pole-zero equivalent of a MISO transfer function, realized in w = z - 1.
+
+    The poles and zeros are the exact polynomials' roots in high precision, mapped by
+    ``e^{sT}`` in high precision; the w-polynomials are rounded to float64 (read exactly)
+    before their exact partial fractions.
+    """
+    mp = hiprec.MP
+    one = [mp.mpc(1)]
     den = exact.trim(tf.den)
     n = exact.degree(den)
     asc = exact.ascending(den, n)
     k = 0
     while k < n and asc[k] == 0:
         k += 1
-    poles = [complex(z) for z in np.roots(exact.to_float(exact.from_ascending(asc[k:])))] \
-        if n - k > 0 else []
-    zpoles = [cmath.exp(p * t) for p in poles]
+    den_core_p = exact.from_ascending(asc[k:])
+    poles = list(hiprec.roots(den_core_p)) if n - k > 0 else []
+    zpoles = [mp.exp(p * t) for p in poles]
     # discrete denominator in w = z - 1: w^k * prod (w + 1 - e^{pT})
-    den_w = np.poly1d([1.0])
+    den_core = one
     for zp in zpoles:
-        den_w = den_w * np.poly1d([1.0, 1.0 - zp])
-    den_w = den_w * np.poly1d([1.0] + [0.0] * k)
-    nums_w: list[np.poly1d] = []
+        den_core = _poly_mul(den_core, [mp.mpc(1), 1 - zp])
+    den_w = den_core + [mp.mpc(0)] * k
+    nums_w: list[list[hiprec.Mp]] = []
     for num in tf.nums:
         num = exact.trim(num)
         if exact.is_zero(num):
-            nums_w.append(np.poly1d([0.0]))
+            nums_w.append([mp.mpc(0)])
             continue
         m = exact.degree(num)
         na = exact.ascending(num, m)
@@ -181,40 +218,32 @@ def _matched(tf: MisoTF, t: float) -> ModalTF:
         while kz < m and na[kz] == 0:
             kz += 1
         core = exact.from_ascending(na[kz:])
-        zeros = [complex(z) for z in np.roots(exact.to_float(core))] if m - kz > 0 else []
-        num_w = np.poly1d([1.0])
+        zeros = list(hiprec.roots(core)) if m - kz > 0 else []
+        num_core = one
         for z0 in zeros:
-            num_w = num_w * np.poly1d([1.0, 1.0 - cmath.exp(z0 * t)])
+            num_core = _poly_mul(num_core, [mp.mpc(1), 1 - mp.exp(z0 * t)])
         for _ in range(n - m):  # zeros at infinity -> z = -1, i.e. w = -2
-            num_w = num_w * np.poly1d([1.0, 2.0])
-        num_w = num_w * np.poly1d([1.0] + [0.0] * kz)
+            num_core = _poly_mul(num_core, [mp.mpc(1), mp.mpc(2)])
         # gain: continuous core ratio at s = 0 equals the discrete one at w = 0 with
         # s^(kz - k) <-> (w / T)^(kz - k)
-        g_c = float(exact.evaluate(core, Fraction(0))) / float(exact.evaluate(
-            exact.from_ascending(asc[k:]), Fraction(0)))
-        num_core = np.poly1d([1.0])
-        for z0 in zeros:
-            num_core = num_core * np.poly1d([1.0, 1.0 - cmath.exp(z0 * t)])
-        for _ in range(n - m):
-            num_core = num_core * np.poly1d([1.0, 2.0])
-        den_core = np.poly1d([1.0])
-        for zp in zpoles:
-            den_core = den_core * np.poly1d([1.0, 1.0 - zp])
-        g_d = complex(num_core(0.0)) / complex(den_core(0.0)) * t ** (kz - k)
-        num_w = num_w * (g_c / g_d.real)
-        nums_w.append(num_w)
-    def to_exact(p: np.poly1d) -> exact.Poly:
-        return exact.poly([Fraction(float(np.real(c))) for c in p.coeffs])
+        g_c = hiprec.mpf(exact.evaluate(core, Fraction(0))
+                         / exact.evaluate(den_core_p, Fraction(0)))
+        g_d = num_core[-1] / den_core[-1] * mp.mpf(t) ** (kz - k)
+        gain = g_c / mp.mpc(g_d).real
+        nums_w.append([x * gain for x in num_core] + [mp.mpc(0)] * kz)
+
+    def to_exact(p: list[hiprec.Mp]) -> exact.Poly:
+        return exact.poly([Fraction(hiprec.to_float(mp.mpc(c).real)) for c in p])
 
     mt = modal(MisoTF(tf.command, to_exact(den_w), tuple(to_exact(p) for p in nums_w)))
     blocks = []
     for b in mt.blocks:
-        a = b.a + np.eye(b.size)  # z = w + 1
+        h = b.high
+        a = hiprec.add(h.a, hiprec.eye(b.size))  # z = w + 1
         if b.kind == "integrator":
-            np.fill_diagonal(a, 1.0)
-        pole = b.pole + 1
-        blocks.append(Block(b.kind, a, b.b, b.c, pole))
-    return ModalTF(mt.command, tuple(blocks), mt.d)
+            a = [[mp.mpf(1) if i == j else x for j, x in enumerate(r)] for i, r in enumerate(a)]
+        blocks.append(_block(b.kind, HpBlock(a, h.b, h.c), b.pole + 1))
+    return ModalTF(mt.command, tuple(blocks), mt.d, mt.d_hp)
 
 
 def discretize(commands: tuple[MisoTF, ...], method: str, t: float,
@@ -246,14 +275,14 @@ def discretize(commands: tuple[MisoTF, ...], method: str, t: float,
             d_rows.append(m.d.copy())
         else:
             m = modal(tf)
-            d_row = m.d.copy()
+            d_hp = list(m.d_hp) if m.d_hp is not None else hiprec.vector(m.d.tolist())
             blocks = []
-            teff = _prewarped_time(t, prewarp) if method == "tustin" else t
+            teff = _prewarped_time(t, prewarp) if method == "tustin" else hiprec.MP.mpf(t)
             for b in m.blocks:
-                nb, dd = _tustin_block(b, teff) if method == "tustin" else _zoh_block(b, t)
-                d_row = d_row + dd
+                nb, dd = _tustin_block(b, teff) if method == "tustin" else _zoh_block(b, teff)
+                d_hp = [x + y for x, y in zip(d_hp, dd, strict=True)]
                 blocks.append(_normalize(nb))
-            d_rows.append(d_row)
+            d_rows.append(np.array([hiprec.to_float(x) for x in d_hp], dtype=float))
         blocks_all.extend((j, b) for b in blocks)
     a, bm, c, d = assemble_blocks(blocks_all, len(commands), len(commands[0].nums), d_rows)
     info = []
@@ -319,7 +348,7 @@ class SampledDataCheck:
     stable : bool
         All discrete closed-loop poles inside the unit circle.
     poles_z : tuple of complex
-        Discrete closed-loop poles.
+        Discrete closed-loop poles, sorted by (real, imaginary) part.
     spectral_radius : float
         Largest pole magnitude.
     least_damping : float
@@ -453,7 +482,8 @@ def sampled_data_check(plant: tuple[Array, Array, Array, Array], u_index: list[i
     cont = min((-(p.real) / abs(p) if abs(p) > 0 else 1.0 for p in continuous_poles),
                default=1.0)
     fastest = max((abs(p) for p in continuous_poles), default=0.0)
-    return SampledDataCheck(stable=rho < 1.0, poles_z=tuple(complex(x) for x in z),
+    poles = sorted((complex(x) for x in z), key=lambda x: (x.real, x.imag))  # not LAPACK's
+    return SampledDataCheck(stable=rho < 1.0, poles_z=tuple(poles),
                             spectral_radius=rho, least_damping=float(least),
                             continuous_least_damping=float(cont),
                             fastest_continuous=float(fastest), delay=delay)

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
+from .. import exact, hiprec
 from ..config.core import Config
 from ..config.schema import check_c_identifier
+from ..design import analysis
 from ..errors import DesignError
 from .discretize import DiscreteController
 from .ir import CommandIR, ControllerIR, Sum, Term, round_to
@@ -35,6 +39,12 @@ def _terms(row_x: np.ndarray | None, row_v: np.ndarray | None, skip_x: int | Non
     return out
 
 
+def _log(z: complex, t: float) -> complex:
+    """``ln(z) / T`` in high precision, rounded (numpy's and libm's logs vary by machine)."""
+    mp = hiprec.MP
+    return hiprec.complex_of(mp.log(mp.mpc(z.real, z.imag)) / t)
+
+
 def _label(kind: str, states: tuple[int, ...], k: int, a: np.ndarray, t: float,
            cmd: str) -> str:
     i = states[k]
@@ -42,15 +52,29 @@ def _label(kind: str, states: tuple[int, ...], k: int, a: np.ndarray, t: float,
         return f"integrator of {cmd}" if len(states) == 1 else \
             f"integrator chain of {cmd}, state {k + 1}/{len(states)}"
     if kind == "real":
-        z = a[i, i]
-        s = np.log(z) / t if z > 0 else float("nan")
-        return f"mode z = {z:.6g} (s = {s:.4g} rad/s) of {cmd}"
+        zr = float(a[i, i])
+        s = _log(complex(zr), t).real if zr > 0 else float("nan")
+        return f"mode z = {zr:.6g} (s = {s:.4g} rad/s) of {cmd}"
     if kind == "complex":
         z = complex(a[states[0], states[0]], a[states[0], states[1]])
-        s = np.log(z) / t
-        return (f"mode pair z = {z.real:.6g} +/- {abs(z.imag):.6g}j (s = {s.real:.4g} +/- "
-                f"{abs(s.imag):.4g}j rad/s) of {cmd}, part {k + 1}/2")
+        sc = _log(z, t)
+        return (f"mode pair z = {z.real:.6g} +/- {abs(z.imag):.6g}j (s = {sc.real:.4g} +/- "
+                f"{abs(sc.imag):.4g}j rad/s) of {cmd}, part {k + 1}/2")
     return f"companion form state {k + 1}/{len(states)} of {cmd}"
+
+
+def _exact_block(m: np.ndarray) -> exact.Matrix:
+    """A float64 matrix read exactly (binary values, not decimals)."""
+    return tuple(tuple(Fraction(float(x)) for x in r) for r in np.atleast_2d(m))
+
+
+def _block_radius(a: np.ndarray) -> float:
+    """Largest pole magnitude of a (rounded) block, from its exact characteristic polynomial."""
+    return max(abs(z) for z in _poles_of(a))
+
+
+def _poles_of(a: np.ndarray) -> list[complex]:
+    return analysis.poles(exact.charpoly(_exact_block(a)))
 
 
 def _reset_state(r: DiscreteController, j: int, int_states: tuple[int, ...]) -> int | None:
@@ -61,9 +85,25 @@ def _reset_state(r: DiscreteController, j: int, int_states: tuple[int, ...]) -> 
     """
     if int_states:
         return int_states[0] if r.c[j, int_states[0]] == 1.0 else None
-    cands = [(float(np.max(np.abs(np.linalg.eigvals(r.a[np.ix_(s, s)])))), -s[0], s[0])
+    cands = [(_block_radius(r.a[np.ix_(s, s)]), -s[0], s[0])
              for jj, _k, s in r.blocks if jj == j and r.c[j, s[0]] == 1.0]
     return max(cands)[2] if cands else None
+
+
+def _steady_block(a_b: np.ndarray, b_b: np.ndarray) -> list[list[float]] | None:
+    """``(I - A_b)^-1 B_b`` of a rounded block, exactly, each entry rounded once to float64.
+
+    None when ``I - A_b`` is singular (a mode at z = 1).
+    """
+    k = a_b.shape[0]
+    ea = _exact_block(a_b)
+    ima = tuple(tuple((Fraction(1) if i == j else Fraction(0)) - ea[i][j] for j in range(k))
+                for i in range(k))
+    if exact.det(ima) == 0:
+        return None
+    eb = _exact_block(b_b)
+    cols = [exact.solve(ima, [eb[i][c] for i in range(k)]) for c in range(b_b.shape[1])]
+    return [[float(cols[c][i]) for c in range(b_b.shape[1])] for i in range(k)]
 
 
 def _bare_name(path: str) -> str:
@@ -163,9 +203,8 @@ def lower(cfg: Config, dc: DiscreteController, ref_names: tuple[str, ...],
         idx = list(states)
         a_b = r.a[np.ix_(idx, idx)]
         b_b = r.b[idx, :]
-        try:
-            g = np.linalg.solve(np.eye(len(idx)) - a_b, b_b)
-        except np.linalg.LinAlgError:
+        g = _steady_block(a_b, b_b)
+        if g is None:
             continue
         for k, i in enumerate(idx):
             row = np.array([round_to(x, dtype) for x in g[k]])
@@ -224,12 +263,21 @@ def subnormal_impulses(ir: ControllerIR) -> list[tuple[int, float]]:
     for i in range(ir.nv):
         if largest[i] == 0:
             continue
-        e = min(min_normal - 1, aim - int(np.floor(np.log2(largest[i]))))
+        e = min(min_normal - 1, aim - (math.frexp(float(largest[i]))[1] - 1))  # floor(log2)
         e = max(e, min_sub)
         if largest[i] * 2.0 ** e < 2.0 ** (min_sub + 1):  # nothing left to compare
             continue
         out.append((i, float(2.0 ** e)))
     return out
+
+
+def _nearest_power_of_two(x: float) -> int:
+    """``round(log2(x))`` for x > 0, exactly (no libm: ``2^(k + 1/2)`` is irrational).
+
+    ``log2 x < k + 1/2`` exactly when ``x^2 < 2^(2k + 1)``.
+    """
+    k = math.frexp(x)[1] - 1  # 2^k <= x < 2^(k+1)
+    return k if Fraction(x) ** 2 < Fraction(2) ** (2 * k + 1) else k + 1
 
 
 def _with_selftest(ir: ControllerIR, steps: int) -> ControllerIR:
@@ -270,7 +318,7 @@ def _with_selftest(ir: ControllerIR, steps: int) -> ControllerIR:
     plan: list[tuple[bool, np.ndarray]] = []
     for i in range(ir.nv):
         v = np.zeros(ir.nv)
-        v[i] = float(2.0 ** round(float(np.log2(scale[i]))))  # exact products: 1 ulp shows
+        v[i] = float(2.0 ** _nearest_power_of_two(float(scale[i])))  # exact products
         plan.append((True, v))
         plan.append((False, np.zeros(ir.nv)))
     for i, value in subnormal_impulses(ir):

@@ -18,19 +18,23 @@ moves each pole by about one ulp of the pole, while a companion (direct) form mo
 clustered poles by up to eps^(1/m) (Wilkinson); the zeros and ones are exact, so the
 generated step skips them, and integrators stay exactly at s = 0 (z = 1). Clustered poles,
 where a modal basis would be ill-conditioned, fall back to an observer companion block.
+
+Every block also carries its matrices in high precision (:class:`HpBlock`: the roots and
+residues from the exact polynomials, :mod:`cdmgen.hiprec`), so that discretisation starts
+from them and rounds once: the float64 matrices are the same on every machine.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import exact
+from .. import exact, hiprec
 from ..config.core import Config
 from ..design import Design, LoopAnalysis, analysis, analyze
 from ..errors import DesignError
@@ -268,6 +272,31 @@ def _cancel_common(den: Poly, nums: Sequence[Poly]) -> tuple[Poly, list[Poly]]:
 
 
 @dataclass(frozen=True)
+class HpBlock:
+    """A block's matrices in high precision (:data:`cdmgen.hiprec.MP`, lists of rows).
+
+    Attributes
+    ----------
+    a : list of list of mpf
+        Block matrix (k x k).
+    b : list of list of mpf
+        Input matrix (k x nv).
+    c : list of mpf
+        Output row (k).
+    """
+
+    a: hiprec.MpMatrix
+    b: hiprec.MpMatrix
+    c: list[hiprec.Mp]
+
+    @staticmethod
+    def of(a: Array, b: Array, c: Array) -> HpBlock:
+        """The float64 matrices read exactly."""
+        return HpBlock(hiprec.matrix(a.tolist()), hiprec.matrix(b.tolist()),
+                       hiprec.vector(c.tolist()))
+
+
+@dataclass(frozen=True)
 class Block:
     """One block of a modal realization: ``x' = a x + b v``, contribution ``c x`` to the command.
 
@@ -283,6 +312,9 @@ class Block:
         Output row (k).
     pole : complex
         A representative pole of the block (for labels).
+    hp : HpBlock, optional
+        The same matrices in high precision, of which ``a``, ``b``, ``c`` are the float64
+        roundings (None: the float64 matrices are the exact values).
     """
 
     kind: str
@@ -290,20 +322,45 @@ class Block:
     b: Array
     c: Array
     pole: complex
+    hp: HpBlock | None = field(default=None, compare=False, repr=False)
 
     @property
     def size(self) -> int:
         """Number of states."""
         return int(self.a.shape[0])
 
+    @property
+    def high(self) -> HpBlock:
+        """The high-precision matrices (the float64 ones read exactly when there are none)."""
+        return self.hp if self.hp is not None else HpBlock.of(self.a, self.b, self.c)
+
+
+def hp_block(kind: str, hp: HpBlock, pole: complex) -> Block:
+    """A block from its high-precision matrices, the float64 ones their roundings."""
+    c = np.array([hiprec.to_float(x) for x in hp.c], dtype=float)
+    return Block(kind, hiprec.to_array(hp.a), hiprec.to_array(hp.b), c, pole, hp)
+
 
 @dataclass(frozen=True)
 class ModalTF:
-    """A MISO transfer function as modal blocks plus direct feedthrough."""
+    """A MISO transfer function as modal blocks plus direct feedthrough.
+
+    Attributes
+    ----------
+    command : str
+        Plant input name.
+    blocks : tuple of Block
+        The modal blocks (integrator block last).
+    d : ndarray
+        Direct feedthrough row (float64).
+    d_hp : tuple of mpf, optional
+        The same row in high precision (None: ``d`` is exact).
+    """
 
     command: str
     blocks: tuple[Block, ...]
     d: Array
+    d_hp: tuple[hiprec.Mp, ...] | None = field(default=None, compare=False, repr=False)
 
 
 def _series(q: Poly, ap: Poly, k: int) -> list[Fraction]:
@@ -338,12 +395,14 @@ def modal(tf: MisoTF) -> ModalTF:
     n = exact.degree(den)
     nv = len(nums)
     d = np.zeros(nv)
+    d_exact: list[Fraction] = []
     rem: list[Poly] = []
     for i, num in enumerate(nums):
         if exact.degree(num) > n:
             raise ValueError("improper channel reached the modal realization")
         di = exact.ascending(num, n)[n] if n >= 0 else Fraction(0)
         d[i] = float(di)
+        d_exact.append(di)
         rem.append(exact.add(num, exact.scale(den, -di)))
     k = 0
     asc = exact.ascending(den, n)
@@ -352,11 +411,11 @@ def modal(tf: MisoTF) -> ModalTF:
     ap = exact.from_ascending(asc[k:])  # den = s^k ap
     blocks: list[Block] = []
     w_rows: list[Poly] = []
-    int_b = np.zeros((k, nv))
+    int_b: list[list[Fraction]] = [[Fraction(0)] * nv for _ in range(k)]
     for i, q in enumerate(rem):
         e = _series(q, ap, k)
         for j in range(k):
-            int_b[j, i] = float(e[k - 1 - j])
+            int_b[j][i] = e[k - 1 - j]
         e_poly = exact.from_ascending(e) if e else (Fraction(0),)
         w = exact.add(q, exact.scale(exact.mul(ap, e_poly), Fraction(-1)))
         # w is divisible by s^k exactly
@@ -365,55 +424,55 @@ def modal(tf: MisoTF) -> ModalTF:
         w_rows.append(exact.from_ascending(w_asc[k:]) if len(w_asc) > k else (Fraction(0),))
     blocks.extend(_nonzero_blocks(ap, w_rows, nv))
     if k:
-        a = np.diag(np.ones(k - 1), 1) if k > 1 else np.zeros((1, 1))
-        c = np.zeros(k)
-        c[0] = 1.0
-        blocks.append(Block("integrator", a, int_b, c, 0j))
-    return ModalTF(tf.command, tuple(blocks), d)
+        a = [[Fraction(1) if j == i + 1 else Fraction(0) for j in range(k)] for i in range(k)]
+        c = [Fraction(1)] + [Fraction(0)] * (k - 1)
+        blocks.append(hp_block("integrator", HpBlock(hiprec.matrix(a), hiprec.matrix(int_b),
+                                                     hiprec.vector(c)), 0j))
+    return ModalTF(tf.command, tuple(blocks), d, tuple(hiprec.vector(d_exact)))
 
 
 def _nonzero_blocks(ap: Poly, w_rows: Sequence[Poly], nv: int) -> list[Block]:
     m = exact.degree(ap)
     if m <= 0:
         return []
-    roots = analysis.poles(ap)
+    roots_hp = hiprec.roots(ap)
+    roots = [hiprec.complex_of(z) for z in roots_hp]
     scale = max(abs(r) for r in roots)
     sep = min((abs(a - b) for i, a in enumerate(roots) for b in roots[i + 1:]),
               default=math.inf)
-    apf = exact.to_float(ap)
     if sep < CLUSTER_TOL * scale:
         return [_companion(ap, w_rows, nv)]
-    dap = np.polyder(np.array(apf))
+    mp = hiprec.MP
+    dap = hiprec.vector(exact.trim(tuple(c * (m - i) for i, c in enumerate(ap[:-1]))))
+    ws = [hiprec.vector(w) for w in w_rows]
     out: list[Block] = []
-    for p in roots:
+    for z, p in zip(roots_hp, roots, strict=True):
         if p.imag < 0:
             continue
-        res = [complex(np.polyval(exact.to_float(w), p)) / complex(np.polyval(dap, p))
-               for w in w_rows]
-        if abs(p.imag) <= 1e-14 * max(1.0, abs(p)):
-            out.append(Block("real", np.array([[p.real]]),
-                             np.array([[r.real for r in res]]), np.array([1.0]), complex(p.real)))
+        res = [mp.mpc(mp.polyval(w, z) / mp.polyval(dap, z)) for w in ws]
+        if p.imag == 0:
+            hp = HpBlock([[z]], [[r.real for r in res]], [mp.mpf(1)])
+            out.append(hp_block("real", hp, complex(p.real)))
         else:
-            s, w = p.real, p.imag
-            a = np.array([[s, w], [-w, s]])
-            b = np.array([[2 * r.real for r in res], [-2 * r.imag for r in res]])
-            out.append(Block("complex", a, b, np.array([1.0, 0.0]), p))
+            s, w = z.real, z.imag
+            hp = HpBlock([[s, w], [-w, s]], [[2 * r.real for r in res],
+                                            [-2 * r.imag for r in res]],
+                         [mp.mpf(1), mp.mpf(0)])
+            out.append(hp_block("complex", hp, p))
     return out
 
 
 def _companion(ap: Poly, w_rows: Sequence[Poly], nv: int) -> Block:
     """Observer companion block of ``sum_i w_i / ap`` (fallback for clustered poles)."""
     m = exact.degree(ap)
-    coeffs = exact.to_float(ap)  # monic
-    a = np.zeros((m, m))
-    a[:, 0] = [-x for x in coeffs[1:]]
-    for i in range(m - 1):
-        a[i, i + 1] = 1.0
-    b = np.zeros((m, nv))
+    zero, one = Fraction(0), Fraction(1)
+    a = [[-ap[1 + r] / ap[0] if j == 0 else one if j == r + 1 else zero for j in range(m)]
+         for r in range(m)]  # ap is monic
+    b = [[zero] * nv for _ in range(m)]
     for i, w in enumerate(w_rows):
         wf = exact.ascending(w, m - 1)
         for r in range(m):
-            b[r, i] = float(wf[m - 1 - r])
-    c = np.zeros(m)
-    c[0] = 1.0
-    return Block("companion", a, b, c, complex(analysis.poles(ap)[0]))
+            b[r][i] = wf[m - 1 - r]
+    c = [one] + [zero] * (m - 1)
+    return hp_block("companion", HpBlock(hiprec.matrix(a), hiprec.matrix(b), hiprec.vector(c)),
+                    complex(analysis.poles(ap)[0]))

@@ -17,7 +17,7 @@ from fractions import Fraction
 import numpy as np
 import sympy
 
-from .. import exact
+from .. import exact, hiprec
 from ..exact import Poly
 
 
@@ -55,21 +55,32 @@ def routh_hurwitz(p: Sequence[Fraction]) -> bool:
 
 
 def poles(p: Sequence[Fraction], tau: float | None = None) -> list[complex]:
-    """Roots of ``p`` (float), computed on the tau-scaled polynomial for accuracy.
+    """Roots of ``p``, each part the float64 nearest the exact root (the same on every machine).
 
-    ``P(s) = sum a_i s^i``; with ``s = sigma / tau`` the coefficients ``a_i tau^-i`` are of
-    similar size for a CDM polynomial, so the companion eigenvalues keep their digits.
+    The roots are refined in high precision (:func:`cdmgen.hiprec.roots`) from LAPACK's roots
+    of the tau-scaled polynomial (``s = sigma / tau``: for a CDM polynomial the coefficients
+    ``a_i tau^-i`` are of similar size, so the starts keep their digits) and rounded once, so
+    no BLAS/LAPACK kernel or CPU dispatch shows in them.
+
+    Parameters
+    ----------
+    p : sequence of Fraction
+        Coefficients, descending.
+    tau : float, optional
+        The equivalent time constant [s] (only for the starting values).
+
+    Returns
+    -------
+    list of complex
+        Sorted by (real, imaginary) part; conjugate pairs exact, real roots with zero
+        imaginary part.
     """
     c = exact.trim(p)
-    n = len(c) - 1
-    if n <= 0:
+    if len(c) <= 1:
         return []
     t = tau if tau is not None and tau > 0 and math.isfinite(tau) else 1.0
-    tq = exact.frac(t)
-    scaled = [float(x / tq ** (n - k)) for k, x in enumerate(c)]
-    lead = scaled[0]
-    r = np.roots([x / lead for x in scaled]) / t
-    return sorted((complex(z) for z in r), key=lambda z: (z.real, z.imag))
+    return sorted((hiprec.complex_of(z) for z in hiprec.roots(c, 1.0 / t)),
+                  key=lambda z: (z.real, z.imag))
 
 
 def damping(z: complex) -> float:

@@ -17,6 +17,7 @@ path builds it, and the same checks (including the CDM indices of its closed loo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from fractions import Fraction
 
 import numpy as np
@@ -25,7 +26,19 @@ from .. import exact
 from ..config.core import DesignSpec, LqrSpec
 from ..errors import DesignError
 from ..plant.core import Plant
+from . import analysis, riccati
 from .types import ControllerTF, Design, analyze, loop_warnings, signals
+
+
+def _f(x: object) -> Fraction:
+    """A float64 number read exactly (its binary value)."""
+    return Fraction(float(x))  # type: ignore[arg-type]
+
+
+def _exact_float(entry: Callable[[int, int], Fraction], rows: int, cols: int) -> np.ndarray:
+    """A float64 matrix whose entries are exact rationals, each rounded once."""
+    return np.array([[float(entry(i, j)) for j in range(cols)] for i in range(rows)],
+                    dtype=float).reshape(rows, cols)
 
 
 def lqr_controller(plant: Plant, inp: str, outs: tuple[str, ...], ref: str, spec: LqrSpec
@@ -66,38 +79,55 @@ def lqr_controller(plant: Plant, inp: str, outs: tuple[str, ...], ref: str, spec
                               f"design.lqr.q.{name}")
         qd[plant.states.index(name)] = w
     if not spec.q:
-        qd = np.diag(c.T @ c).copy()  # default: unit weight on every measured output
+        # default: unit weight on every measured output (diag C'C, summed exactly)
+        qd = _exact_float(lambda i, _j: sum((_f(c[m, i]) ** 2 for m in range(c.shape[0])),
+                                            Fraction(0)), n, 1)[:, 0]
     aa = np.block([[a, np.zeros((n, 1))], [c[[t], :], np.zeros((1, 1))]])
     ba = np.vstack([b, d[[t], :]])
     qa = np.diag(np.concatenate([qd, [spec.qi]]))
+    ra = np.array([[spec.r]])
     try:
-        ka, _s, _e = control.lqr(aa, ba, qa, np.array([[spec.r]]))
+        _k0, x0, _e = control.lqr(aa, ba, qa, ra)
+        ka = riccati.care_gain(aa, ba, qa, ra, np.asarray(x0))
     except Exception as exc:  # python-control raises on a non-stabilizable pair
         raise DesignError(f"the LQR has no solution ({exc}): the plant with integral action is "
                           "not stabilizable from this input, or the weights make the problem "
                           "singular", "design.lqr") from None
-    ka = np.asarray(ka)
     k = ka[:, :n]
     ki = float(ka[0, n])
     if spec.observer == "lqe":
+        qn = np.array([[spec.process_noise]])
+        rn = np.eye(len(outs)) * spec.measurement_noise
         try:
-            lq, _p, _eo = control.lqe(a, b, c, np.array([[spec.process_noise]]),
-                                      np.eye(len(outs)) * spec.measurement_noise)
+            _l0, p0, _eo = control.lqe(a, b, c, qn, rn)
+            # the filter's Riccati equation is the regulator's for (A', C', G Qn G', Rn);
+            # G Qn G' is formed exactly (entries b_i qn b_j), then rounded
+            gq = _exact_float(lambda i, jj: _f(b[i, 0]) * _f(qn[0, 0]) * _f(b[jj, 0]), n, n)
+            el = riccati.care_gain(a.T, c.T, gq, rn, np.asarray(p0)).T
         except Exception as exc:
             raise DesignError(f"the Kalman filter has no solution ({exc}): the plant is not "
                               "detectable from these outputs", "design.lqr.observer") from None
-        el = np.asarray(lq)
     else:
-        reg = np.linalg.eigvals(a - b @ k)
-        poles = reg * spec.factor
+        a_bk = tuple(tuple(_f(a[i, jj]) - _f(b[i, 0]) * _f(k[0, jj]) for jj in range(n))
+                     for i in range(n))
+        poles = [p * spec.factor for p in analysis.poles(exact.charpoly(a_bk))]
         try:
+            # with several measurements the observer gain is not unique: scipy's choice
+            # (and its last bits) can depend on the machine, see docs/guide/determinism.md
             el = np.asarray(control.place(a.T, c.T, poles)).T
         except Exception as exc:
             raise DesignError(f"observer pole placement failed ({exc}); use observer: lqe",
                               "design.lqr.observer") from None
     ny = len(outs)
-    ac = np.block([[a - b @ k - el @ c + el @ d @ k, -b * ki + el @ d * ki],
-                   [np.zeros((1, n)), np.zeros((1, 1))]])
+    # Ac = [[A - B K - L C + L D K, -B ki + L D ki], [0, 0]], each entry formed exactly from
+    # the float64 factors and rounded once (a BLAS product's last bit depends on its kernel)
+    ld = [[sum((_f(el[i, m]) * _f(d[m, 0]) for m in range(ny)), Fraction(0))]
+          for i in range(n)]
+    top = _exact_float(lambda i, jj: _f(a[i, jj]) - _f(b[i, 0]) * _f(k[0, jj])
+                       - sum((_f(el[i, m]) * _f(c[m, jj]) for m in range(ny)), Fraction(0))
+                       + ld[i][0] * _f(k[0, jj]), n, n)
+    col = _exact_float(lambda i, _j: -_f(b[i, 0]) * _f(ki) + ld[i][0] * _f(ki), n, 1)
+    ac = np.block([[top, col], [np.zeros((1, n)), np.zeros((1, 1))]])
     et = np.zeros((1, ny))
     et[0, t] = 1.0
     bc = np.block([[np.zeros((n, 1)), el], [-np.ones((1, 1)), et]])

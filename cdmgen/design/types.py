@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import exact
+from .. import exact, hiprec
 from ..config.core import DesignSpec
 from ..errors import DesignError
 from ..exact import Poly
@@ -199,9 +199,14 @@ def _step_metrics(num: Poly, den: Poly) -> StepMetrics:
         # a closed loop of high degree (the four-axis LQR's is 30) overflows python-control's
         # companion realization: then there are no figures rather than wrong ones
         with np.errstate(over="raise", invalid="raise"):
-            sys = control.tf(exact.to_float(num), exact.to_float(den))
-            y = _step_samples(control.ss(sys), t)
-            info = control.step_info(y, T=t, yfinal=float(np.real(sys.dcgain())),
+            y = _step_modal(num, den, t)
+            if y is None:
+                sys = control.tf(exact.to_float(num), exact.to_float(den))
+                y = _step_samples(control.ss(sys), t)
+                y_final = float(np.real(sys.dcgain()))
+            else:
+                y_final = final
+            info = control.step_info(y, T=t, yfinal=y_final,
                                      SettlingTimeThreshold=0.02, RiseTimeLimits=(0.1, 0.9))
     except FloatingPointError:
         return none
@@ -211,6 +216,41 @@ def _step_metrics(num: Poly, den: Poly) -> StepMetrics:
     return StepMetrics(float(info["RiseTime"]), float(info["SettlingTime"]),
                        float(info["Overshoot"]), final)
 
+
+
+def _step_modal(num: Poly, den: Poly, t: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The unit step response of ``num / den`` from its exact partial fractions, or None.
+
+    ``N / (s D) = N(0) / (D(0) s) + sum_i r_i / (s - p_i)`` with ``r_i = N(p_i) / (p_i D'(p_i))``
+    over the (simple) roots of D, which :mod:`cdmgen.hiprec` gives to the last bit, the
+    residues in high precision: the response is then accurate to a few ulps of its largest
+    term, where the companion realization python-control builds for a loop of degree 20
+    loses about seven digits (and its last digits follow the machine's BLAS kernels). None
+    for a multiple pole, or when the terms cancel (their magnitudes sum to over 1e6 times the final
+    value: rounding errors of 1e-10 of it): the companion path then stands.
+    """
+    roots = hiprec.roots(den)
+    rc = [hiprec.complex_of(z) for z in roots]
+    if not rc or any(z == 0 for z in rc):
+        return None
+    if len(set(rc)) < len(rc):  # a multiple root: no simple partial fractions
+        return None
+    mp = hiprec.MP
+    nv = hiprec.vector(num)
+    n = len(den) - 1
+    ddv = hiprec.vector(tuple(c * (n - i) for i, c in enumerate(den[:-1])))
+    final = float(exact.evaluate(num, Fraction(0)) / exact.evaluate(den, Fraction(0)))
+    y = np.full(t.shape, final)
+    size = 0.0
+    for z, zc in zip(roots, rc, strict=True):
+        if zc.imag < 0:
+            continue
+        r = hiprec.complex_of(mp.polyval(nv, z) / (z * mp.polyval(ddv, z)))
+        if zc.imag > 0:
+            r = 2 * r  # the conjugate pole's term is the conjugate of this one
+        size += abs(r)
+        y += (r * np.exp(zc * t)).real if zc.imag else r.real * np.exp(zc.real * t)
+    return y if size <= 1e6 * max(abs(final), 1e-300) else None
 
 
 def _step_samples(sys: Any, t: NDArray[np.float64]) -> NDArray[np.float64]:
