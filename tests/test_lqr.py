@@ -62,6 +62,9 @@ def test_pole_placement_observer_and_bad_weights(tmp_path: Path) -> None:
     res = run_cli("design", cfg, "--json")
     assert res.code == 0, res.err
     assert res.json()["stable"]
+    # its gain is scipy's pole placement, not refined: the design says the C is not
+    # machine-independent (docs/guide/determinism.md)
+    assert any("may differ between machines" in w for w in res.json()["warnings"])
     cfg.write_text(text.replace("theta: 100.0", "thetta: 100.0"))
     bad = run_cli("design", cfg)
     assert bad.code == 2 and "design.lqr.q.thetta" in bad.err

@@ -173,6 +173,11 @@ def design_lqr(name: str, spec: DesignSpec, plant: Plant) -> Design:
     ctl = ControllerTF(inp, outs, ref, den, f, bc)
     obs = ("a steady-state Kalman filter" if spec.lqr.observer == "lqe"
            else "an observer by pole placement")
-    note = f"LQR with integral action on {ref} and {obs} on {', '.join(outs)}"
+    notes = [f"LQR with integral action on {ref} and {obs} on {', '.join(outs)}"]
+    if spec.lqr.observer != "lqe":
+        notes.append("observer: poles: scipy's pole placement gives the observer gain, whose "
+                     "last bits depend on the machine's BLAS kernels, so the generated C may "
+                     "differ between machines (observer: lqe does not; see "
+                     "docs/guide/determinism.md)")
     return Design(name, "lqr", plant, ap, bp, ctl, an, None, None, None, None, (), None,
-                  tuple(loop_warnings(an, [note])), named_gains=tuple(gains.items()))
+                  tuple(loop_warnings(an, notes)), named_gains=tuple(gains.items()))
