@@ -18,13 +18,12 @@ The public API is what this package names (python-control style)::
 (``cdmgen --help``) is a thin layer over the same functions; README.md documents both.
 """
 
-__version__ = "0.1.0"
-
 import sys
 import types
 
 from .api import Build, Design, build, design, pil, report, verify, wcet
 from .errors import CdmgenError, CheckFailed, ConfigError
+from .version import __version__
 
 _API = frozenset({"build", "design", "pil", "report", "verify", "wcet"})
 

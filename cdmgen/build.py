@@ -12,7 +12,6 @@ from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import Any
 
-from . import __version__
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
@@ -22,6 +21,7 @@ from .config.core import Config
 from .design import Design, design, instability_cause
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
+from .version import __version__
 
 
 @dataclass(frozen=True)

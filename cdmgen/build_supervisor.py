@@ -12,7 +12,6 @@ import json
 from dataclasses import dataclass, replace
 from typing import Any
 
-from . import __version__
 from .build import BuildResult, build
 from .codegen.lower import rounded
 from .codegen.render import render_supervisor
@@ -20,6 +19,7 @@ from .codegen.supervisor_ir import SupervisorIR
 from .codegen.supervisor_lower import lower_supervisor
 from .config.core import Config
 from .errors import CheckFailed, DesignError
+from .version import __version__
 
 
 @dataclass(frozen=True)

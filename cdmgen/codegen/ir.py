@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from ..config.schema import check_c_identifier
+from ..version import __version__
 
 STATUS_NONFINITE_INPUT = 1
 STATUS_NONFINITE_RESULT = 2

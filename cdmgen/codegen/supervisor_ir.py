@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from ..config.schema import check_c_identifier
+from ..version import __version__
 from .ir import ABI_VERSION, ControllerIR, canonical_json, content_sha256, round_to
 
 STATUS_SWITCHED = 16

@@ -126,7 +126,7 @@ def _rate_limit(rl: RateLimitSpec, cmd_names: tuple[str, ...], ts: float, dtype:
                        rates=tuple(per[j][1] for j in idx))
 
 
-def _transition(t: TransitionSpec, sup: SupervisorSpec, names: tuple[str, ...], dtype: str
+def _transition(t: TransitionSpec, sup: SupervisorSpec[Config], names: tuple[str, ...], dtype: str
                 ) -> TransitionIR:
     g = t.guard
     if g.signal not in names:

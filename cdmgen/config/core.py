@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from ..errors import ConfigError, DesignError
 from .codegen import (
@@ -38,10 +38,8 @@ from .expr import (
     read_units,
 )
 from .schema import Node, check_c_identifier
+from .supervisor import SupervisorSpec, parse_supervisor
 from .yamlsrc import Source, load, loads
-
-if TYPE_CHECKING:
-    from .supervisor import SupervisorSpec
 
 Poly = tuple[float, ...]
 EntryPoly = tuple[Entry, ...]
@@ -215,7 +213,7 @@ class Config:
     report: ReportSpec = field(default_factory=ReportSpec)
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
-    supervisor: SupervisorSpec | None = None
+    supervisor: SupervisorSpec[Config] | None = None
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -258,12 +256,10 @@ def parse(src: Source) -> Config:
         if why:
             raise src.error("name", why + "; set 'name:'")
     if root.has("supervisor") or root.has("conditions"):
-        from .supervisor import parse_supervisor
-
         if not root.has("supervisor"):
             raise root.req("conditions").error("flight conditions need a 'supervisor' "
                                                "section that binds them to modes")
-        sup = parse_supervisor(src, root, name)
+        sup = parse_supervisor(src, root, name, parse)
         first = sup.modes[sup.mode_index(sup.initial)].config
         return replace(first, name=name, supervisor=sup, source=src)
     plant = _plant(root.req("plant"))

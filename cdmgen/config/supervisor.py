@@ -13,15 +13,17 @@ a document that does not exist.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any, Generic, TypeVar
 
 from ..errors import ConfigError
 from .schema import Node, check_c_identifier
 from .yamlsrc import Source
 
-if TYPE_CHECKING:
-    from .core import Config
+#: the type of a mode's configuration (:class:`cdmgen.config.core.Config`); this module does
+#: not import it (core imports this module, and passes in its reader of a mode's document)
+C = TypeVar("C")
 
 GUARD_KINDS = ("above", "below", "nonfinite", "finite")
 #: members of the generated state struct a mode's name would collide with
@@ -205,7 +207,7 @@ class RateLimitSpec:
 
 
 @dataclass(frozen=True)
-class ModeSpec:
+class ModeSpec(Generic[C]):
     """One mode: a controller (a condition's design or the mode's own) under a name.
 
     Attributes
@@ -222,12 +224,12 @@ class ModeSpec:
 
     name: str
     condition: str
-    config: Config
+    config: C
     key: str
 
 
 @dataclass(frozen=True)
-class SupervisorSpec:
+class SupervisorSpec(Generic[C]):
     """The validated ``supervisor`` section.
 
     Attributes
@@ -246,7 +248,7 @@ class SupervisorSpec:
         The optional command rate limit after a switch (None: none).
     """
 
-    modes: tuple[ModeSpec, ...]
+    modes: tuple[ModeSpec[C], ...]
     transitions: tuple[TransitionSpec, ...]
     initial: str
     safe: str
@@ -263,7 +265,8 @@ SHARED_KEYS = ("allow_unstable", "realize", "discretization", "codegen", "verify
                "report")
 
 
-def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
+def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source], C]
+                     ) -> SupervisorSpec[C]:
     """Validate ``conditions`` and ``supervisor`` of a config.
 
     Parameters
@@ -274,6 +277,9 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         Its root mapping.
     name : str
         The supervisor's name (prefix of every mode controller's).
+    parse : callable
+        The reader of one mode's document (:func:`cdmgen.config.core.parse`), passed in so
+        that this module does not import the one that imports it.
 
     Returns
     -------
@@ -285,8 +291,6 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
     ConfigError
         On the first invalid value, with file, line and key path.
     """
-    from .core import parse
-
     for k in ("plant", "design"):
         if root.has(k):
             raise root.req(k).error("a supervisor config gives each flight condition its "
@@ -304,7 +308,7 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         cnode.req("plant")
         cond_names.append(cname)
     sup = root.req("supervisor").mapping(SUPERVISOR_KEYS)
-    modes: list[ModeSpec] = []
+    modes: list[ModeSpec[C]] = []
     seen: dict[str, str] = {}
     for i, mnode in enumerate(sup.req("modes").items(min_len=1, max_len=MAX_MODES)):
         mnode.mapping(MODE_KEYS)
