@@ -234,7 +234,7 @@ def parse_report(node: Node | None) -> ReportSpec:
     """Read the ``report`` section."""
     if node is None:
         return ReportSpec()
-    node.mapping(("compare", "perturbations", "absolute", "monte_carlo", "seed"))
+    node.mapping()
     cmp_node = node.child("compare")
     compare: tuple[str, ...] = ()
     if cmp_node is not None:
@@ -266,7 +266,7 @@ def parse_realize(node: Node | None) -> RealizeSpec:
     """Read the ``realize`` section."""
     if node is None:
         return RealizeSpec()
-    node.mapping(("derivatives", "derivative_filter"))
+    node.mapping()
     pairs: list[tuple[str, str]] = []
     d = node.child("derivatives")
     if d is not None:
@@ -285,7 +285,7 @@ def parse_discretization(node: Node | None) -> DiscretizationSpec:
     """Read the ``discretization`` section."""
     if node is None:
         return DiscretizationSpec()
-    node.mapping(("method", "sample_time", "prewarp", "computation_delay"))
+    node.mapping()
     m = node.child("method")
     ts = node.child("sample_time")
     pw = node.child("prewarp")
@@ -310,8 +310,7 @@ def parse_codegen(node: Node | None) -> CodegenSpec:
     """Read the ``codegen`` section."""
     if node is None:
         return CodegenSpec()
-    node.mapping(("dtype", "limits", "anti_windup", "tracking_time", "nan_policy",
-                  "selftest_steps"))
+    node.mapping()
     dt = node.child("dtype")
     lim = node.child("limits")
     aw = node.child("anti_windup")
@@ -343,8 +342,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     """Read the ``verify`` section; :attr:`VerifySpec.given` records the keys it sets."""
     if node is None:
         return VerifySpec()
-    node.mapping(("duration", "doublet", "disturbance", "perturbations", "saturation_step",
-                  "random_steps", "seed", "faults", "expected", "coupled_perturbations"))
+    node.mapping()
     base = VerifySpec()
     given: set[str] = set()
     dur = node.child("duration")
@@ -356,7 +354,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     doublet = base.doublet
     dn = node.child("doublet")
     if dn is not None:
-        dn.mapping(("start", "width", "amplitude"))
+        dn.mapping()
         given.update(f"doublet.{k}" for k in ("start", "width", "amplitude") if dn.has(k))
         doublet = DoubletSpec(
             start=dn.req("start").number(nonnegative=True) if dn.has("start") else 2.0,
@@ -365,7 +363,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     dist = base.disturbance
     di = node.child("disturbance")
     if di is not None:
-        di.mapping(("time", "area", "width", "input"))
+        di.mapping()
         given.update(f"disturbance.{k}" for k in ("time", "area", "width") if di.has(k))
         dist = DisturbanceSpec(
             time=di.req("time").number(nonnegative=True) if di.has("time") else 35.0,
@@ -376,7 +374,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     fn = node.child("faults")
     if fn is not None:
         keys = ("dropout_at", "dropout_length", "stuck_at", "stuck_length")
-        fn.mapping(keys)
+        fn.mapping()
         given.update(f"faults.{k}" for k in keys if fn.has(k))
         vals = {k: (fn.req(k).number(positive=k.endswith("length"), nonnegative=True)
                     if fn.has(k) else getattr(faults, k)) for k in keys}
@@ -423,7 +421,7 @@ def parse_target(node: Node | None) -> TargetSpec:
     """Read the ``target`` section."""
     if node is None:
         return TargetSpec()
-    node.mapping(("cpu_hz", "rate_hz", "cflags"))
+    node.mapping()
     c = node.child("cpu_hz")
     r = node.child("rate_hz")
     f = node.child("cflags")

@@ -37,6 +37,7 @@ from .expr import (
     read_parameters,
     read_units,
 )
+from .keys import allowed
 from .schema import Node, check_c_identifier
 from .supervisor import SupervisorSpec, parse_supervisor
 from .yamlsrc import Source, load, loads
@@ -220,8 +221,8 @@ class Config:
         return self.source.error(err.key, err.message)
 
 
-ROOT_KEYS = ("name", "plant", "design", "allow_unstable", "realize", "discretization",
-             "codegen", "verify", "target", "report", "conditions", "supervisor")
+#: the sections of a config (the top level of the key registry)
+ROOT_KEYS = allowed(())
 
 
 def parse(src: Source) -> Config:
@@ -242,7 +243,7 @@ def parse(src: Source) -> Config:
     ConfigError
         On the first invalid value, with file, line and key path.
     """
-    root = Node(src, src.data).mapping(ROOT_KEYS)
+    root = Node(src, src.data).mapping()
     name_node = root.child("name")
     if name_node is not None:
         name = name_node.identifier("controller name")
@@ -326,13 +327,10 @@ def loads_config(text: str, name: str = "<config>") -> Config:
 # --------------------------------------------------------------------------- plant
 
 
-def _pairs(node: Node | None, allowed: tuple[str, ...] | None = None, what: str = "key"
-           ) -> tuple[tuple[str, float], ...]:
+def _pairs(node: Node | None) -> tuple[tuple[str, float], ...]:
     if node is None:
         return ()
-    if allowed is not None:
-        node.mapping(allowed)
-    elif not isinstance(node.value, dict):
+    if not isinstance(node.value, dict):
         raise node.error("must be a mapping of names to numbers")
     out = []
     for k in node.value:
@@ -346,7 +344,7 @@ MAX_TRIM = 1000.0  # [model units of speed]; a fuzz find: u0 = 1.5e7 made the de
 
 def _trim(node: Node | None) -> tuple[tuple[str, float], ...]:
     """Trim velocities ``u0, v0, w0``, bounded (a flight condition, not any number)."""
-    pairs = _pairs(node, ("u0", "v0", "w0"))
+    pairs = _pairs(node.mapping() if node is not None else None)
     for k, v in pairs:
         if not abs(v) <= MAX_TRIM:
             assert node is not None
@@ -355,8 +353,7 @@ def _trim(node: Node | None) -> tuple[tuple[str, float], ...]:
 
 
 def _plant(node: Node) -> PlantSpec:
-    node.mapping(("builtin", "condition", "subsystem", "parameters", "trim", "units",
-                  "transfer_function", "state_space"))
+    node.mapping()
     kinds = [k for k in ("builtin", "transfer_function", "state_space") if node.has(k)]
     if not kinds:
         raise node.error("needs one of 'builtin', 'transfer_function' or 'state_space'")
@@ -374,11 +371,12 @@ def _plant(node: Node) -> PlantSpec:
         from ..plant.r50 import PARAMETER_NAMES, SUBSYSTEM_INPUTS, SUBSYSTEM_STATES
 
         subsystem = sub.string(R50_SUBSYSTEMS) if sub else "longitudinal_vertical"
+        over = node.child("parameters")  # the model's names: data, not config keys
         return BuiltinPlant(
             model=model,
             condition=cond.string(R50_CONDITIONS) if cond else "hover",
             subsystem=subsystem,
-            parameters=_pairs(node.child("parameters"), PARAMETER_NAMES),
+            parameters=_pairs(over.keys_in(PARAMETER_NAMES) if over else None),
             trim=_trim(node.child("trim")),
             units=read_units(node.child("units"), SUBSYSTEM_STATES[subsystem]
                              + SUBSYSTEM_INPUTS[subsystem]),
@@ -386,8 +384,7 @@ def _plant(node: Node) -> PlantSpec:
     params = read_parameters(node.child("parameters"))
     pairs = tuple((k, float(v)) for k, v in params.items())
     if kind == "transfer_function":
-        tf = node.req("transfer_function").mapping(("num", "num_rows", "den", "input",
-                                                     "outputs"))
+        tf = node.req("transfer_function").mapping()
         if tf.has("num") and tf.has("num_rows"):
             raise tf.req("num_rows").error("give either 'num' (SISO) or 'num_rows' (SIMO)")
         if tf.has("num"):
@@ -420,8 +417,7 @@ def _plant(node: Node) -> PlantSpec:
                                      outputs=out_names, parameters=pairs,
                                      units=read_units(node.child("units"),
                                                       (in_name, *out_names)))
-    ss = node.req("state_space").mapping(("A", "B", "C", "D", "states", "inputs", "outputs",
-                                          "trim"))
+    ss = node.req("state_space").mapping()
     a = read_entry_matrix(ss.req("A"), params)
     n = len(a)
     if any(len(r) != n for r in a):
@@ -462,10 +458,6 @@ def _names(node: Node | None, count: int, prefix: str, what: str) -> tuple[str, 
 GAMMA_MAX = 1e3   # stability indices above this are not a design (a0..an over 1e3^(n^2/4))
 TAU_MIN, TAU_MAX = 1e-6, 1e6   # equivalent time constant bounds [s]
 
-DESIGN_KEYS = ("method", "input", "outputs", "reference", "controller", "gammas", "tau",
-               "target", "match", "fixed", "ac", "bc", "prefilter", "lqr", "loops",
-               "subsystem")
-
 
 def _design(node: Node, plant: PlantSpec, nested: bool = False) -> DesignSpec:
     spec = _design_request(node, plant, nested)
@@ -489,7 +481,7 @@ def _subsystem(node: Node, plant: PlantSpec) -> tuple[str, ...]:
 
 
 def _design_request(node: Node, plant: PlantSpec, nested: bool) -> DesignSpec:
-    node.mapping(tuple(k for k in DESIGN_KEYS if not (nested and k == "loops")))
+    node.mapping()
     if node.has("loops"):
         others = [k for k in node.value if k != "loops"]
         if others:
@@ -605,7 +597,7 @@ def _design_request(node: Node, plant: PlantSpec, nested: bool) -> DesignSpec:
 def _lqr(node: Node | None) -> LqrSpec:
     if node is None:
         return LqrSpec()
-    node.mapping(("q", "r", "qi", "observer", "factor", "process_noise", "measurement_noise"))
+    node.mapping()
     q: tuple[tuple[str, float], ...] = ()
     qn = node.child("q")
     if qn is not None:
@@ -629,7 +621,7 @@ def _lqr(node: Node | None) -> LqrSpec:
 def _controller(node: Node | None) -> ControllerStructure:
     if node is None:
         return ControllerStructure()
-    node.mapping(("ac_degree", "ac_fixed_factor", "bc_degree", "bc_fixed_factor", "normalize"))
+    node.mapping()
     acd = node.child("ac_degree")
     acf = node.child("ac_fixed_factor")
     bcd = node.child("bc_degree")

@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from ..errors import ConfigError
+from . import keys
 from .yamlsrc import Source, key_path
 
 T = TypeVar("T")
@@ -102,8 +103,20 @@ class Node:
         return self.src.error(self.key, message)
 
     # ------------------------------------------------------------------ mappings
-    def mapping(self, allowed: Sequence[str]) -> Node:
-        """Check this value is a mapping whose keys are all in ``allowed``."""
+    def mapping(self) -> Node:
+        """Check this value is a mapping of the keys that :mod:`.keys` lists at its path.
+
+        The allowed keys come from the registry (:func:`cdmgen.config.keys.allowed`), so the
+        loader accepts no key that the configuration reference does not document.
+        """
+        return self.keys_in(keys.allowed(self.parts))
+
+    def keys_in(self, allowed: Sequence[str]) -> Node:
+        """Check this value is a mapping whose keys are all in ``allowed``.
+
+        For mappings whose keys are data, not configuration keys (a builtin model's parameter
+        names); configuration keys go through :meth:`mapping`.
+        """
         if not isinstance(self.value, dict):
             raise self.error(f"must be a mapping of keys ({_kind(self.value)} given)")
         for k in self.value:

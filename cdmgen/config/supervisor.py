@@ -31,14 +31,8 @@ RESERVED_MODE_NAMES = ("cmd", "count", "mode", "status", "fault_count", "x", "ra
 MAX_MODES = 16
 MAX_TRANSITIONS = 64
 MAX_DWELL = 65535  # the dwell counters are uint16_t
-MODE_KEYS = ("name", "condition", "design")
-TRANSITION_KEYS = ("from", "to", "guard", "dwell", "priority")
-SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission", "rate_limit")
-RATE_LIMIT_KEYS = ("steps", "rates")
 #: the largest rate [command units per second]: a step of 1e30 is no limit
 MAX_RATE = 1e30
-MISSION_KEYS = ("speed", "hover", "ramp", "cruise", "failures")
-FAILURE_KEYS = ("signal", "phase", "at", "length")
 #: the mission's phases (``failures[i].phase``)
 PHASES = ("hover", "accelerate", "cruise", "decelerate", "hover_again")
 
@@ -304,14 +298,14 @@ def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source
         why = check_c_identifier(cname, "condition name")
         if why:
             raise cnode.error(why)
-        cnode.mapping(("plant", "design"))
+        cnode.mapping()
         cnode.req("plant")
         cond_names.append(cname)
-    sup = root.req("supervisor").mapping(SUPERVISOR_KEYS)
+    sup = root.req("supervisor").mapping()
     modes: list[ModeSpec[C]] = []
     seen: dict[str, str] = {}
     for i, mnode in enumerate(sup.req("modes").items(min_len=1, max_len=MAX_MODES)):
-        mnode.mapping(MODE_KEYS)
+        mnode.mapping()
         mname = mnode.req("name").identifier("mode name")
         if mname in RESERVED_MODE_NAMES:
             raise mnode.req("name").error(f"{mname!r} is a member of the generated state "
@@ -341,7 +335,7 @@ def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source
     pairs = set()
     for i, tnode in enumerate(sup.req("transitions").items(min_len=1,
                                                             max_len=MAX_TRANSITIONS)):
-        tnode.mapping(TRANSITION_KEYS)
+        tnode.mapping()
         a = tnode.req("from").string(names)
         b = tnode.req("to").string(names)
         if a == b:
@@ -364,7 +358,7 @@ def _rate_limit(node: Node | None) -> RateLimitSpec | None:
     """``supervisor.rate_limit: {steps: N | always, rates: {command: rate per second}}``."""
     if node is None:
         return None
-    node.mapping(RATE_LIMIT_KEYS)
+    node.mapping()
     st = node.req("steps")
     if isinstance(st.value, str):
         st.string(("always",))
@@ -389,7 +383,7 @@ def _rate_limit(node: Node | None) -> RateLimitSpec | None:
 
 
 def _guard(node: Node) -> GuardSpec:
-    node.mapping(("signal", "above", "below", "nonfinite", "finite"))
+    node.mapping()
     kinds = [k for k in GUARD_KINDS if node.has(k)]
     if len(kinds) != 1:
         raise node.error("give exactly one of {signal: S, above: X}, {signal: S, below: X}, "
@@ -406,7 +400,7 @@ def _guard(node: Node) -> GuardSpec:
 def _mission(node: Node | None) -> MissionSpec:
     if node is None:
         return MissionSpec()
-    node.mapping(MISSION_KEYS)
+    node.mapping()
     base = MissionSpec()
 
     def num(key: str, default: float, positive: bool = True) -> float:
@@ -423,7 +417,7 @@ def _mission(node: Node | None) -> MissionSpec:
     failures = []
     fl = node.child("failures")
     for fnode in (fl.items(max_len=32) if fl is not None else ()):
-        fnode.mapping(FAILURE_KEYS)
+        fnode.mapping()
         phase = fnode.req("phase").string(PHASES)
         at = fnode.req("at").number(nonnegative=True)
         length = fnode.req("length").number(positive=True)
