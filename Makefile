@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTHON ?= python3
 
-.PHONY: setup system-deps example test test-long lint fuzz bench clean
+.PHONY: setup system-deps example test test-long lint docs fuzz bench clean
 
 system-deps:
 	@bash .ci/system-deps
@@ -12,7 +12,7 @@ system-deps:
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,docs]'
 	@touch $(STAMP)
 
 setup: system-deps $(STAMP)
@@ -39,9 +39,16 @@ lint: setup
 	$(VENV)/bin/ruff check cdmgen tests
 	$(VENV)/bin/mypy
 
+# the manual: Sphinx (myst-parser, numpydoc) into docs/_build/html, every warning an error
+# (-W --keep-going: all of them listed), nitpicky (-n: every cross-reference must resolve),
+# from a fresh environment (-E: a warning of an unchanged page is not hidden by the cache).
+# docs/conf.py writes the configuration reference and the API page first.
+docs: setup
+	$(VENV)/bin/sphinx-build -W --keep-going -n -E -q -b html docs docs/_build/html
+
 # the benchmark of issue 4 (a few minutes per example; prints the tables, not a test)
 bench: setup
 	$(PY) bench/bench.py
 
 clean:
-	rm -rf build dist .pytest_cache .mypy_cache .ruff_cache
+	rm -rf build dist .pytest_cache .mypy_cache .ruff_cache docs/_build

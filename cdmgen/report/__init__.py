@@ -93,7 +93,7 @@ class Report:
         return len(self.nominals[0].loops)
 
     def write(self, directory: str | Path, force: bool = False) -> Path:
-        """Write the report's files into ``directory`` as a whole (see :func:`write_report`).
+        """Write the report's files into ``directory`` as a whole (see ``write_report``).
 
         Returns
         -------

@@ -70,7 +70,7 @@ class WcetResult:
     notes : list of str
         Caveats to print with the figures.
     supervisor : dict or None
-        A supervisor's figures by step class (:mod:`cdmgen.wcet.supervisor`): ``modes``
+        A supervisor's figures by step class (``cdmgen.wcet.supervisor``): ``modes``
         (per mode, its steps without a switch), ``switches`` (per transition ``src->dst``,
         the switch steps: guards, reset of the incoming controller, its first step),
         ``switch_worst``, ``invalid_mode``, ``switches_refused``,
