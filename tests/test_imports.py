@@ -21,16 +21,9 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "cdmgen"
 
-#: the arrows that close today's circles (issue 19 item 4); the lead is removing them
-KNOWN_CIRCLE_ARROWS: dict[tuple[str, str], str] = {
-    ("cdmgen.build", "cdmgen.verify.defaults"): "build <-> verify.defaults/scenarios",
-    ("cdmgen.verify.scenarios", "cdmgen.verify"): "build <-> verify.defaults/scenarios",
-    ("cdmgen.verify.block", "cdmgen.verify.batch"): "verify.batch <-> verify.block",
-    ("cdmgen.verify.mission_report", "cdmgen.verify.mission"):
-        "verify.mission <-> mission_report",
-    ("cdmgen.wcet.supervisor_rate", "cdmgen.wcet.supervisor"):
-        "wcet.supervisor <-> supervisor_rate",
-}
+#: the arrows that close today's circles, each with the work that removes it (issue 19 item 4
+#: left none: the list stays empty unless a circle is knowingly let in for a while)
+KNOWN_CIRCLE_ARROWS: dict[tuple[str, str], str] = {}
 
 #: the pipeline's stages, first to last: a module imports only its own stage or earlier ones
 STAGES = ("config", "plant", "design", "codegen", "verify", "wcet", "pil", "report", "api",
@@ -53,7 +46,6 @@ TOP_LEVEL = {
 }
 #: today's arrows from a stage to a later one, each with why it is still there
 KNOWN_UPWARD_ARROWS: dict[tuple[str, str], str] = {
-    ("cdmgen.build", "cdmgen.verify.defaults"): "build <-> verify.defaults (the lead)",
     ("cdmgen.config.core", "cdmgen.plant.r50"):
         "the loader checks a builtin plant's parameter, state and input names against the "
         "R-50 model's",
@@ -205,13 +197,30 @@ def upward(g: Mapping[str, Iterable[str]]) -> dict[tuple[str, str], str]:
 
 def test_the_graph_is_read():
     g = graph()
-    # a sample of arrows the analysis must see: a plain, a relative, a function-local and a
-    # TYPE_CHECKING-only import; if any vanishes the reader is broken, not the package fixed
     assert "cdmgen.config.schema" in g["cdmgen.config.core"]
-    assert "cdmgen.exact" in g["cdmgen.interop"]  # from . import exact
     assert "cdmgen.plant.r50" in g["cdmgen.config.core"]  # inside a function
-    assert "cdmgen.build" in g["cdmgen.verify.defaults"]  # under TYPE_CHECKING (and local)
     assert len(g) > 80
+
+
+def test_the_reader_sees_every_kind_of_import(tmp_path):
+    # a relative, an absolute, a function-local and a type-only import, and one of a package
+    # attribute: each is an arrow
+    pkg = tmp_path / "cdmgen"
+    (pkg / "sub").mkdir(parents=True)
+    src = pkg / "sub" / "mod.py"
+    src.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "from . import other\n"
+        "import cdmgen.top\n"
+        "if TYPE_CHECKING:\n"
+        "    from ..typed import T\n"
+        "def f():\n"
+        "    from .. import VERSION\n"
+        "    from ..local import g\n")
+    known = {"cdmgen", "cdmgen.sub", "cdmgen.sub.mod", "cdmgen.sub.other", "cdmgen.top",
+             "cdmgen.typed", "cdmgen.local"}
+    got = imports_of("cdmgen.sub.mod", src, known)
+    assert got == {"cdmgen.sub.other", "cdmgen.top", "cdmgen.typed", "cdmgen", "cdmgen.local"}
 
 
 def test_the_reader_finds_a_hidden_circle():

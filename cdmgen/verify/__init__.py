@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 
 from ..build import BuildResult, plant_indices
 from ..codegen.discretize import sampled_data_check
-from ..codegen.ir import ControllerIR
 from ..codegen.lower import rounded
 from ..codegen.sizing import linear_run, nominal_inputs
 from ..errors import CheckFailed, ConfigError
@@ -31,14 +30,15 @@ from .oracle import OracleResult, check_oracle, not_checked
 from .scenarios import (
     STUCK_RESOLUTION,
     build_scenarios,
-    recovery_time,
     scenario_key,
     tracked_output,
 )
+from .stuck import longest_recoverable, longest_stuck, recovery_time, stuck_trials
 
 Array = NDArray[np.float64]
 
-__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated", "verify"]
+__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated",
+           "longest_recoverable", "stuck_trials", "verify"]
 
 
 @dataclass(frozen=True)
@@ -403,65 +403,12 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
                 figs["release_recovery_no_aw_s"]):
             aw = {m * step: g[0] for m, g in enumerate(
                 run_scenarios(None, res.ir, trials, u_idx, y_idx, t, delay))}
-            figs["recoverable_s"] = _longest(trials, list(aw.values()), step, iy, band, t)
-            figs["recoverable_no_aw_s"] = _longest(trials, list(no_aw.values()), step, iy,
+            figs["recoverable_s"] = longest_stuck(trials, list(aw.values()), step, iy, band, t)
+            figs["recoverable_no_aw_s"] = longest_stuck(trials, list(no_aw.values()), step, iy,
                                                    band, t)
         if runs is not None:
             runs.update({"no_aw": tr0, "step": step, "aw_trials": aw, "no_aw_trials": no_aw})
     return figs
-
-
-def stuck_trials(sc: Scenario, t: float, resolution: float = 0.25
-                 ) -> tuple[int, list[Scenario]]:
-    """The candidate stuck times of a stuck-actuator scenario (same start and value).
-
-    Returns
-    -------
-    (int, list of Scenario)
-        ``step``: the candidates are stuck for ``m * step`` steps, m = 0, 1, ..., up to the
-        scenario's own stuck time (rounded down); and the candidate scenarios, in that order.
-    """
-    k0, k1 = sc.window
-    (value,) = sc.stuck[k0].values()
-    step = max(1, round(resolution / t))
-    hi = (k1 - k0) // step
-    return step, [replace(sc, stuck={k: {0: value} for k in range(k0, k0 + m * step)},
-                          window=(k0, k0 + m * step)) for m in range(hi + 1)]
-
-
-def _longest(trials: list[Scenario], traces: list[Trace], step: int, iy: int, band: float,
-             t: float) -> float:
-    """Bisection over the candidates' runs: the longest stuck time [s] recovered from."""
-    table = {}
-    for m, (trial, tr) in enumerate(zip(trials, traces, strict=True)):
-        err = tr.y[:, iy] - trial.ref[:, 0]
-        table[m * step] = bool(np.all(np.isfinite(err))) and math.isfinite(
-            recovery_time(err, trial.window[1], band, t))
-    lo, hi = 0, len(trials) - 1     # in units of `step`
-    if table[hi * step]:
-        return hi * step * t
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if table[mid * step]:
-            lo = mid
-        else:
-            hi = mid
-    return lo * step * t
-
-
-def longest_recoverable(ir: ControllerIR, sc: Scenario, u_idx: list[int], y_idx: list[int],
-                         delay: bool, iy: int, band: float, resolution: float = 0.25
-                         ) -> float:
-    """The longest time [s] stuck after which the loop is back within ``band`` by the end.
-
-    Bisection on the stuck duration (same start and value as ``sc``) with the reference
-    interpreter; 0 when even ``resolution`` seconds stuck is not recovered.
-    """
-    t = ir.sample_time
-    # every candidate duration at once, one batch lane each; the bisection then reads them
-    step, trials = stuck_trials(sc, t, resolution)
-    runs = run_scenarios(None, ir, trials, u_idx, y_idx, t, delay)
-    return _longest(trials, [tr for tr, _cmp in runs], step, iy, band, t)
 
 
 def _secs(x: float) -> str:

@@ -27,6 +27,7 @@ from ..errors import DesignError
 from ..plant.core import PlantMatrices
 from ..plant.core import build as build_plant
 from .loop import RefController, Scenario, simulate
+from .stuck import longest_recoverable, recovery_time
 
 Array = NDArray[np.float64]
 
@@ -102,15 +103,6 @@ def _unlimited64(res: BuildResult) -> ControllerIR:
         replace(c, low=None, high=None, aw_gain=None) for c in res.ir.commands),
         anti_windup="none", selftest_inputs=(), selftest_outputs=(), selftest_states=(),
         selftest_fresh=(), constants=(), _hash="")
-
-
-def recovery_time(dev: Array, start: int, band: float, t: float) -> float:
-    """Time [s] from ``start`` until ``|dev|`` stays within ``band`` (inf if never)."""
-    outside = np.nonzero(~(np.abs(dev[start:]) <= band))[0]
-    if outside.size == 0:
-        return 0.0
-    last = int(outside[-1]) + 1
-    return math.inf if start + last >= dev.size else last * t
 
 
 def _saturation_scenario(res: BuildResult, amp: float) -> Scenario:
@@ -237,8 +229,6 @@ def stuck_length(res: BuildResult) -> float:
     longest stuck time it recovers from (to 1/40 of the doublet width; at least that
     much, which then shows the loop lost).
     """
-    from . import longest_recoverable
-
     v = res.config.verify
     if v.faults.stuck_length is not None:
         return v.faults.stuck_length
