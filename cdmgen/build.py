@@ -11,7 +11,6 @@ import json
 from dataclasses import replace
 from fractions import Fraction
 
-from . import __version__
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
@@ -23,6 +22,7 @@ from .config.core import Config
 from .design import Design, design, instability_cause
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
+from .version import __version__
 
 
 def _dc_text(d: Design, cc: ContinuousController, dc: DiscreteController) -> str:
