@@ -38,6 +38,7 @@ TOP_LEVEL = {
     "cdmgen.cli": "cli",
     "cdmgen.errors": "base",
     "cdmgen.exact": "base",
+    "cdmgen.hiprec": "base",
     "cdmgen.interop": "api",
     "cdmgen.plots": "report",
     "cdmgen.resources": "base",

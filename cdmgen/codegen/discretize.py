@@ -93,7 +93,7 @@ def _tustin_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
     bd = hiprec.solve(ima, hiprec.scale(h.b, t))
     cd = [r[0] for r in hiprec.solve(hiprec.transpose(ima), [[x] for x in h.c])]
     dd = [hiprec.MP.fsum(h.c[i] * bd[i][j] for i in range(k)) / 2 for j in range(len(h.b[0]))]
-    return _block(b.kind, HpBlock(ad, bd, cd), b.pole), dd  # scipy gbt: D + alpha C Bd
+    return hp_block(b.kind, HpBlock(ad, bd, cd), b.pole), dd  # scipy gbt: D + alpha C Bd
 
 
 def _zoh_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
@@ -108,9 +108,9 @@ def _zoh_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
         ep = mp.exp(p * t)
         gam = (ep - 1) / p if p != 0 else t
         if b.kind == "real":
-            return _block(b.kind, HpBlock([[ep]], hiprec.scale(h.b, gam), list(h.c)),
+            return hp_block(b.kind, HpBlock([[ep]], hiprec.scale(h.b, gam), list(h.c)),
                           b.pole), zero
-        return _block(b.kind, HpBlock(_m(ep), hiprec.mul(_m(gam), h.b), list(h.c)),
+        return hp_block(b.kind, HpBlock(_m(ep), hiprec.mul(_m(gam), h.b), list(h.c)),
                       b.pole), zero
     if b.kind == "integrator":
         # nilpotent N: e^{NT} = sum (NT)^i / i!,  int_0^T e^{N s} ds = sum N^i T^{i+1} / (i+1)!
@@ -121,16 +121,12 @@ def _zoh_block(b: Block, t: hiprec.Mp) -> tuple[Block, list[hiprec.Mp]]:
             pw = hiprec.mul(pw, h.a)
             ad_i = hiprec.add(ad_i, pw, t**i / math.factorial(i))
             gam_i = hiprec.add(gam_i, pw, t ** (i + 1) / math.factorial(i + 1))
-        return _block(b.kind, HpBlock(ad_i, hiprec.mul(gam_i, h.b), list(h.c)), b.pole), zero
+        return hp_block(b.kind, HpBlock(ad_i, hiprec.mul(gam_i, h.b), list(h.c)), b.pole), zero
     aug = [[x * t for x in ra] + [x * t for x in rb] for ra, rb in zip(h.a, h.b, strict=True)]
     aug += [[mp.mpf(0)] * (k + nv) for _ in range(nv)]
     e = hiprec.expm(aug)
-    return _block(b.kind, HpBlock([r[:k] for r in e[:k]], [r[k:] for r in e[:k]], list(h.c)),
+    return hp_block(b.kind, HpBlock([r[:k] for r in e[:k]], [r[k:] for r in e[:k]], list(h.c)),
                   b.pole), zero
-
-
-def _block(kind: str, h: HpBlock, pole: complex) -> Block:
-    return hp_block(kind, h, pole)
 
 
 def _normalize(b: Block) -> Block:
@@ -161,7 +157,7 @@ def _normalize(b: Block) -> Block:
     else:  # a real scalar or a complex number: commutes, unchanged exactly
         a = [list(r) for r in h.a]
     cn = [mp.mpf(1)] + [zero] * (k - 1)
-    return _block(b.kind, HpBlock(a, hiprec.mul(s, h.b), cn), b.pole)
+    return hp_block(b.kind, HpBlock(a, hiprec.mul(s, h.b), cn), b.pole)
 
 
 def _prewarped_time(t: float, prewarp: float | None) -> hiprec.Mp:
@@ -242,7 +238,7 @@ def _matched(tf: MisoTF, t: float) -> ModalTF:
         a = hiprec.add(h.a, hiprec.eye(b.size))  # z = w + 1
         if b.kind == "integrator":
             a = [[mp.mpf(1) if i == j else x for j, x in enumerate(r)] for i, r in enumerate(a)]
-        blocks.append(_block(b.kind, HpBlock(a, h.b, h.c), b.pole + 1))
+        blocks.append(hp_block(b.kind, HpBlock(a, h.b, h.c), b.pole + 1))
     return ModalTF(mt.command, tuple(blocks), mt.d, mt.d_hp)
 
 
