@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from .build_supervisor import SupervisorBuild
     from .design import Design as DesignRecord
     from .pil import PilResult
+    from .plant.trim import Trim
     from .report import Report
     from .report.mission import MissionReport
     from .verify import VerifyResult
@@ -509,3 +510,58 @@ def report(config: Any, *, monte_carlo: int | None = None, wcet: str | None = No
                            faults_for=faults, compare=compare)
     except DesignError as err:
         raise cfg.locate(err) from None
+
+
+def trim(config: Any, u0: float | None = None, *, v0: float = 0.0, w0: float = 0.0,
+         inertia: tuple[float, float, float] | None = None) -> Trim:
+    """Trim the nonlinear 6-DOF R-50 of a config at a forward speed and linearise it there.
+
+    The model is rigid-body nonlinear with linear aerodynamics about hover
+    (:mod:`cdmgen.plant.sixdof`); its parameters are the config's (``plant.condition`` and
+    ``plant.parameters``, as the linear model's).
+
+    Parameters
+    ----------
+    config : Design, Build, Config, str, Path or dict
+        A config whose plant is ``builtin: r50`` (any subsystem: the 6-DOF model is whole).
+    u0 : float, optional
+        Body-axis forward speed [ft/s]; default the config's ``plant.trim.u0`` (0 in hover).
+    v0, w0 : float
+        Body-axis lateral and vertical trim velocities [ft/s].
+    inertia : tuple of float, optional
+        ``(Ixx, Iyy, Izz)`` [slug ft^2]: adds the gyroscopic term (not in the data).
+
+    Returns
+    -------
+    Trim
+        The trim point (``x``, ``controls``), ``a`` and ``b`` over the 13 R-50 states and 4
+        inputs, ``to_json()`` (what ``cdmgen trim --json`` prints).
+
+    Raises
+    ------
+    ConfigError
+        The plant is not the built-in R-50, or there is no trim at the speed.
+    """
+    from .config.core import BuiltinPlant
+    from .plant import r50
+    from .plant.trim import solve
+
+    cfg = _config(config, "config")
+    spec = cfg.plant
+    if not isinstance(spec, BuiltinPlant):
+        raise cfg.source.error("plant", "cdmgen trim needs the built-in R-50 "
+                               "(plant.builtin: r50): the 6-DOF model is built from its "
+                               "identified derivatives")
+    params = r50.parameters(spec.condition)
+    params.update({k: exact.frac(v) for k, v in spec.parameters})
+    speeds = dict(spec.trim)
+    if u0 is None:
+        u0 = float(speeds.get("u0", 0.0))
+    for name, value in (("--u0", u0), ("v0", v0), ("w0", w0)):
+        if not np.isfinite(value):
+            raise ConfigError(f"{name} must be a finite speed in ft/s ({value!r} given)",
+                              source="cdmgen trim")
+    try:
+        return solve(params, float(u0), float(v0), float(w0), inertia)
+    except DesignError as err:
+        raise ConfigError(str(err), source="cdmgen trim") from None

@@ -172,6 +172,34 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_trim(args: argparse.Namespace) -> int:
+    """``cdmgen trim CONFIG [--u0 U] [--json]``: the 6-DOF R-50's trim and linearisation."""
+    cfg = _load(args.config)
+    t = api.trim(cfg, args.u0)
+    if args.json:
+        sys.stdout.write(json.dumps(t.to_json(), indent=1) + "\n")
+        return 0
+    js = t.to_json()
+    tr = js["trim"]
+    lines = [f"{cfg.name}: trim of the R-50, {js['model']}",
+             f"  body velocity u0 = {t.u0:g}, v0 = {t.v0:g}, w0 = {t.w0:g} ft/s; flight path "
+             f"{tr['flight_path_deg']:.3f} deg; residual {t.residual:.2g} "
+             f"({t.iterations} Newton step(s))",
+             f"  attitude phi = {tr['phi']:.6f} rad, theta = {tr['theta']:.6f} rad",
+             "  controls " + ", ".join(f"{k} = {v:.6f}" for k, v in tr["controls"].items()),
+             "  rotor and bar " + ", ".join(f"{k} = {tr['states'][k]:.6f}"
+                                            for k in ("a", "b", "c", "d", "r_fb")),
+             f"  linearisation (central differences, step {js['step']:g}) over "
+             f"{', '.join(js['states'])} / {', '.join(js['inputs'])}:",
+             "  A ="]
+    lines += ["    [" + " ".join(f"{v:10.4g}" for v in row) + "]" for row in t.a]
+    lines.append("  B =")
+    lines += ["    [" + " ".join(f"{v:10.4g}" for v in row) + "]" for row in t.b]
+    lines.append("  left out: " + "; ".join(js["left_out"]))
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
 def cmd_wcet(args: argparse.Namespace) -> int:
     """``cdmgen wcet [CONFIG] [--target host|cortex-m4f] [--json] [--keep DIR]``."""
     cfg = _load(args.config, args.dtype)
@@ -284,6 +312,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default generated/<name>/ if it exists, else a fresh build)")
     v.add_argument("--dtype", choices=("float32", "float64"), help="override codegen.dtype")
     v.set_defaults(func=cmd_verify)
+    t = sub.add_parser("trim", help="trim the nonlinear 6-DOF R-50 at a forward speed and "
+                       "linearise it (rigid-body nonlinear, linear aerodynamics about hover)")
+    t.add_argument("config", metavar="CONFIG")
+    t.add_argument("--u0", type=float, metavar="U", help="body-axis forward speed [ft/s] "
+                   "(default the config's plant.trim.u0, else 0: hover)")
+    t.add_argument("--json", action="store_true", help="print the trim and A, B as JSON")
+    t.set_defaults(func=cmd_trim)
     w = sub.add_parser("wcet", help="worst-case instructions, cycles, stack and size of the "
                        "step on the emulated Cortex-M4F or the host")
     w.add_argument("config", metavar="CONFIG", nargs="?",
