@@ -31,7 +31,7 @@ Equations (per unit mass and unit inertia: the derivatives are accelerations)::
     q' = 0.5 q (x) [0, p, q, r];   position' = R(q) V
 
 with ``V_a = V - V_wind`` the air-relative body velocity (the gusts of
-:mod:`cdmgen.verify.turbulence` enter here). Linearised at hover this is exactly the
+:mod:`cdmgen.plant.turbulence` enter here). Linearised at hover this is exactly the
 identified 13-state model (``+ g phi`` in v', as R50_MODEL.md says).
 
 Left out, because the data to do it is not here (never invented):
