@@ -157,7 +157,7 @@ def _design_modes(cfg: Config, args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    """``cdmgen verify [CONFIG] [-o DIR] [--dtype T]``."""
+    """``cdmgen verify [CONFIG] [-o DIR] [--dtype T] [--json]``."""
     cfg = _load(args.config, args.dtype)
     b = _build(cfg)
     if args.out:  # the directory named must hold this build (exit 2 otherwise)
@@ -166,9 +166,13 @@ def cmd_verify(args: argparse.Namespace) -> int:
         out = _out_dir(cfg, None)
         src = out if (out / f"{b.result.ir.name}.c").is_file() else None
     vr = api.verify(b, src)
-    sys.stdout.write(vr.text() + "\n")
+    if args.json:
+        sys.stdout.write(json.dumps(vr.to_json(), indent=1) + "\n")
+    else:
+        sys.stdout.write(vr.text() + "\n")
     if not vr.passed:
-        raise CheckFailed(f"{cfg.name}: verification failed (see the table above)")
+        raise CheckFailed(f"{cfg.name}: verification failed (see the "
+                          f"{'JSON' if args.json else 'table'} above)")
     return 0
 
 
@@ -311,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("-o", "--out", metavar="DIR", help="build directory whose C is verified "
                    "(default generated/<name>/ if it exists, else a fresh build)")
     v.add_argument("--dtype", choices=("float32", "float64"), help="override codegen.dtype")
+    v.add_argument("--json", action="store_true", help="print the results as JSON (for CI; "
+                   "the exit code is the same)")
     v.set_defaults(func=cmd_verify)
     t = sub.add_parser("trim", help="trim the nonlinear 6-DOF R-50 at a forward speed and "
                        "linearise it (rigid-body nonlinear, linear aerodynamics about hover)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .environment import EnvironmentSpec, parse_environment
 from .schema import Node
 
 DISCRETE_METHODS = ("tustin", "zoh", "matched")
@@ -175,6 +176,9 @@ class VerifySpec:
     coupled_perturbations : tuple of (str, float) or None
         Relative perturbations whose corners the coupled-model check closes (eigenvalues
         only, no simulation); default: ``perturbations``.
+    environment : EnvironmentSpec
+        ``actuators``, ``sensors`` and ``turbulence`` of every closed loop (none by
+        default: ideal servos and sensors, calm air).
     """
 
     duration: float = 60.0
@@ -189,6 +193,7 @@ class VerifySpec:
     expected: tuple[tuple[str, tuple[str, ...]], ...] = ()
     given: frozenset[str] = frozenset()
     coupled_perturbations: tuple[tuple[str, float], ...] | None = None
+    environment: EnvironmentSpec = field(default_factory=EnvironmentSpec)
 
     def expects(self, key: str, outcome: str) -> bool:
         """True when the config declares ``outcome`` expected for scenario ``key``."""
@@ -344,7 +349,8 @@ def parse_verify(node: Node | None) -> VerifySpec:
     if node is None:
         return VerifySpec()
     node.mapping(("duration", "doublet", "disturbance", "perturbations", "saturation_step",
-                  "random_steps", "seed", "faults", "expected", "coupled_perturbations"))
+                  "random_steps", "seed", "faults", "expected", "coupled_perturbations",
+                  "actuators", "sensors", "turbulence"))
     base = VerifySpec()
     given: set[str] = set()
     dur = node.child("duration")
@@ -416,7 +422,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
                       else base.random_steps,
                       seed=sd.integer(minimum=0, maximum=2**63) if sd else base.seed,
                       faults=faults, expected=tuple(expected), given=frozenset(given),
-                      coupled_perturbations=coupled)
+                      coupled_perturbations=coupled, environment=parse_environment(node))
 
 
 def parse_target(node: Node | None) -> TargetSpec:

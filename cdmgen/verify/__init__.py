@@ -27,6 +27,8 @@ from .compile import CModule, load
 from .coupled import CoupledCheck, coupled_check, format_coupled
 from .loop import Scenario, Trace
 from .oracle import OracleResult, check_oracle, not_checked
+from .tolerance import Tolerance, tolerance
+from .environment import resolve
 from .scenarios import (
     STUCK_RESOLUTION,
     build_scenarios,
@@ -37,7 +39,8 @@ from .scenarios import (
 
 Array = NDArray[np.float64]
 
-__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated", "verify"]
+__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated", "loop_tolerance",
+           "verify"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +117,8 @@ class VerifyResult:
     jitter: tuple[JitterPoint, ...] = ()
     tracked_unit: str = ""   # unit of the tracked output (plant.units; '' when not given)
     coupled: CoupledCheck | None = None
+    tolerance: Tolerance | None = None
+    environment: dict[str, Any] | None = None   # the plant side's servos, sensors, gusts
 
     @property
     def ok(self) -> bool:
@@ -133,6 +138,46 @@ class VerifyResult:
     def text(self) -> str:
         """The table ``cdmgen verify`` prints."""
         return format_report(self)
+
+    def to_json(self) -> dict[str, Any]:
+        """``cdmgen verify --json``: machine-readable results (non-finite numbers as text).
+
+        Keys: ``passed``, ``name``, ``dtype``, ``source``, ``selftest``, ``scenarios`` (a
+        list of {name, steps, bit_exact, first_mismatch, figures, failure, expected}),
+        ``oracle``, ``tolerance``, ``jitter``, ``coupled``, ``environment`` (``actuators``,
+        ``sensors``, ``turbulence``; null without them) and ``notes``.
+        """
+        o = self.oracle
+        c = self.coupled
+        return {
+            "passed": self.passed, "name": self.name, "dtype": self.dtype,
+            "source": self.source,
+            "selftest": {"code": self.selftest, "passed": self.selftest == 0},
+            "scenarios": [{"name": sc.name, "steps": sc.steps, "bit_exact": sc.bit_exact,
+                           "first_mismatch": sc.first_mismatch,
+                           "figures": {k: _jnum(v) for k, v in sc.figures.items()},
+                           "failure": sc.failure, "expected": sc.expected}
+                          for sc in self.scenarios],
+            "oracle": {"passed": o.passed, "output": o.output, "deviation": _jnum(o.deviation),
+                       "tolerance": _jnum(o.tolerance), "order": _jnum(o.order),
+                       "skipped": o.skipped},
+            "tolerance": None if self.tolerance is None else self.tolerance.to_json(),
+            "jitter": [{"factor": j.factor, "stable": j.stable,
+                        "spectral_radius": _jnum(j.spectral_radius),
+                        "least_damping": _jnum(j.least_damping)} for j in self.jitter],
+            "coupled": None if c is None else {
+                "model": c.model, "stable": c.stable, "sampled_stable": c.sampled_stable,
+                "least_damping": _jnum(c.least_damping),
+                "spectral_radius": _jnum(c.spectral_radius), "corners": c.corners},
+            "environment": self.environment,
+            "notes": list(self.notes),
+        }
+
+
+def _jnum(x: float) -> float | str:
+    """A JSON number, or its text for a non-finite one (``inf``, ``nan``)."""
+    x = float(x)
+    return x if math.isfinite(x) else str(x)
 
 
 def load_generated(res: BuildResult, src_dir: Path | None, work: Path
@@ -321,9 +366,19 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
         oracle = check_oracle(res)
     except Exception as err:  # a check that cannot run fails loudly, never passes
         oracle = not_checked(res.controller.tracked, f"{type(err).__name__}: {err}")
+    env = resolve(res)
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
-                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res))
+                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
+                        loop_tolerance(res), None if env is None else env.labels)
+
+
+def loop_tolerance(res: BuildResult) -> Tolerance:
+    """The servo and delay tolerance of a build's sampled-data loop (:mod:`.tolerance`)."""
+    u_idx, y_idx = plant_indices(res.design, res.controller)
+    return tolerance(res.design.plant.matrices(), u_idx, y_idx,
+                     rounded(res.discrete, res.ir.dtype), len(res.controller.ref),
+                     res.config.discretization.computation_delay)
 
 
 def jitter_study(res: BuildResult, factors: tuple[float, ...] = JITTER_FACTORS
@@ -527,6 +582,8 @@ def format_report(vr: VerifyResult) -> str:
             for j in vr.jitter))
     if vr.coupled is not None:
         lines += format_coupled(vr.coupled)
+    if vr.tolerance is not None:
+        lines.append("  " + vr.tolerance.text())
     for n in vr.notes:
         lines.append(f"  note: {n}")
     why = [f"{s.name}: {s.failure}" for s in vr.scenarios if s.failure]

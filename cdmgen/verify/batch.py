@@ -35,6 +35,7 @@ from ..codegen.reference import exact_reset_exists
 from ..codegen.reference_batch import BatchReference, BatchState
 from .block import Records, replay
 from .compile import CModule
+from .environment import PlantSide
 from .loop import Comparison, Scenario, Trace
 from .plant import LaneAffine
 
@@ -520,7 +521,8 @@ def run(ir: ControllerIR, plants: LanePlants, inp: LaneInputs, u_index: Sequence
         y_index: Sequence[int], delay: bool = False, mod: CModule | None = None,
         reference: bool = True, record: Sequence[int] = (), record_cmd: bool = True,
         tamper: Tamper | None = None, on_progress: Callable[[int], None] | None = None,
-        every: int = 250, blocks: bool | None = None) -> BatchRun:
+        every: int = 250, blocks: bool | None = None, env: PlantSide | None = None
+        ) -> BatchRun:
     """Run N closed loops at once, the C (``mod``) and/or the reference, compared per lane.
 
     Parameters
@@ -557,6 +559,9 @@ def run(ir: ControllerIR, plants: LanePlants, inp: LaneInputs, u_index: Sequence
         Run the C in blocks of steps (``name_batch_run``: plants and controller in C, the
         reference replaying the recorded inputs; steps with an injected fault or a reset
         go step by step). Default: with ``mod`` and without ``tamper``.
+    env : PlantSide, optional
+        Servos, sensors and gusts on the plant side (:mod:`cdmgen.verify.environment`):
+        it replaces ``plants`` (its own augmented plants) and runs step by step in numpy.
 
     Returns
     -------
@@ -597,7 +602,9 @@ def run(ir: ControllerIR, plants: LanePlants, inp: LaneInputs, u_index: Sequence
     ny = len(y_idx)
     direct_meas = rows[:ny] == y_idx          # the measured rows come first: no gather
     events = sorted(set(inp.corrupt) | set(inp.stuck) | set(inp.reset_at))
-    use_blocks = mod is not None and (tamper is None if blocks is None else blocks)
+    use_blocks = mod is not None and (tamper is None if blocks is None else blocks) \
+        and env is None
+    u_env = np.zeros((mi, n_lanes)) if env is not None else None
     recs: tuple[Records, Records] | None = None    # two: the C fills one, the reference reads
     blocks_done: list[int] = []
     if use_blocks:
@@ -641,11 +648,17 @@ def run(ir: ControllerIR, plants: LanePlants, inp: LaneInputs, u_index: Sequence
             k = end
         else:
             catch_up()
-            maps.output(z, ybuf)
-            for r, i in enumerate(rec):
-                ys[k, r] = ybuf[pos[i]]
             v[:nr] = _spread(inp.ref[k], n_lanes)
-            v[nr:] = ybuf[:ny] if direct_meas else ybuf[[pos[i] for i in y_idx]]
+            if env is not None:
+                y_all = env.outputs()
+                for r, i in enumerate(rec):
+                    ys[k, r] = y_all[i]
+                v[nr:] = env.measure(y_all)
+            else:
+                maps.output(z, ybuf)
+                for r, i in enumerate(rec):
+                    ys[k, r] = ybuf[pos[i]]
+                v[nr:] = ybuf[:ny] if direct_meas else ybuf[[pos[i] for i in y_idx]]
             for lane, i, val in inp.corrupt.get(k, ()):
                 v[nr + i, lane] = val
             resets = inp.reset_at.get(k)
@@ -682,14 +695,17 @@ def run(ir: ControllerIR, plants: LanePlants, inp: LaneInputs, u_index: Sequence
                 cmds[k] = applied
             if delay:
                 applied, pending = pending, applied
-            u = z[n:]
+            u = z[n:] if u_env is None else u_env
             u[...] = _spread(inp.dist[k], n_lanes)
             for j, p in enumerate(ui):
                 u[p] += applied[j]
             for lane, j, val in inp.stuck.get(k, ()):
                 u[ui[j], lane] = val + _spread(inp.dist[k], n_lanes)[ui[j], lane]
-            maps.update(z, xp_next)
-            z[:n] = xp_next
+            if env is not None:
+                env.update(u)
+            else:
+                maps.update(z, xp_next)
+                z[:n] = xp_next
             k += 1
         done = k * n_lanes
         if on_progress is not None and (done - reported >= every * n_lanes or k == steps):
@@ -781,14 +797,18 @@ def run_scenarios(mod: CModule | None, ir: ControllerIR, scenarios: Sequence[Sce
         resets; no per-step bit lists) and the bit-for-bit comparison with the reference.
     """
     out: list[tuple[Trace, Comparison] | None] = [None] * len(scenarios)
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple[int, int], list[int]] = {}
     for i, sc in enumerate(scenarios):
-        groups.setdefault(sc.steps, []).append(i)
-    for _steps, idx in groups.items():
+        groups.setdefault((sc.steps, id(sc.env)), []).append(i)
+    for _key, idx in groups.items():
         group = [scenarios[i] for i in idx]
         plants, inp = scenario_lanes(group, t)
         p = group[0].plant[2].shape[0]
-        br = run(ir, plants, inp, u_index, y_index, delay, mod=mod, record=range(p))
+        env = group[0].env
+        side = None if env is None else PlantSide(env, [sc.plant for sc in group], y_index, t,
+                                                  [sc.env_lane for sc in group], mod)
+        br = run(ir, plants, inp, u_index, y_index, delay, mod=mod, record=range(p),
+                 env=side)
         assert br.cmd is not None
         for lane, i in enumerate(idx):
             sc = scenarios[i]

@@ -24,6 +24,7 @@ from ..codegen.discretize import zoh_plant
 from ..codegen.ir import ControllerIR
 from ..codegen.reference import Reference, exact_reset_exists
 from .compile import CModule
+from .environment import LoopEnvironment, PlantSide
 from .plant import compiled_rows
 
 Array = NDArray[np.float64]
@@ -155,6 +156,11 @@ class Scenario:
         outcome against the nominal run.
     window : tuple of int
         First and one-past-last step of the fault.
+    env : LoopEnvironment or None
+        Servos, sensors and gusts on the plant side (``verify.actuators`` ...); None: ideal
+        (today's loop, bit for bit).
+    env_lane : int
+        The noise and gust stream of this run (lanes of one seed differ by it).
     """
 
     name: str
@@ -167,6 +173,8 @@ class Scenario:
     kind: str = ""
     window: tuple[int, int] = (0, 0)
     note: str = ""
+    env: LoopEnvironment | None = None
+    env_lane: int = 0
 
     @property
     def steps(self) -> int:
@@ -220,6 +228,8 @@ def simulate(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequence[
     Trace
         Bits of every command and state, the plant trajectory.
     """
+    if sc.env is not None:
+        return _simulate_env(ctl, ir, sc, u_index, y_index, t, delay)
     a, b, c, d = sc.plant
     phi, gam = zoh_plant(a, b, t)
     n = a.shape[0]
@@ -300,6 +310,75 @@ def simulate(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequence[
     ys = np.array(y_rows, dtype=float).reshape(sc.steps, c.shape[0])
     return Trace(cmds, states, plant_bits, cmd_values, ys, jumps, codes, sat, held, inputs,
                  sorted(resets), exact_ok)
+
+
+@np.errstate(over="ignore", invalid="ignore")
+def _simulate_env(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequence[int],
+                  y_index: Sequence[int], t: float, delay: bool) -> Trace:
+    """:func:`simulate` with servos, sensors and gusts (:class:`PlantSide`, one lane)."""
+    assert sc.env is not None
+    side = PlantSide(sc.env, [sc.plant], y_index, t, [sc.env_lane])
+    nu_p = sc.plant[1].shape[1]
+    cast: Any = np.float32 if ir.dtype == "float32" else np.float64
+    dtype = ir.dtype
+    refs = np.asarray(sc.ref, dtype=float).astype(cast).astype(float).tolist() \
+        if sc.steps else []
+    dists = np.asarray(sc.disturbance, dtype=float)
+    ui = list(u_index)
+    pending = [0.0] * len(ui)
+    cmds: list[tuple[int, ...]] = []
+    states: list[tuple[int, ...]] = []
+    xps = np.zeros((sc.steps, side.n))
+    cmd_rows: list[list[float]] = []
+    y_rows = np.zeros((sc.steps, side.p))
+    jumps: list[float] = []
+    codes: list[int] = []
+    inputs: list[tuple[float, ...]] = []
+    exact_ok: list[bool] = []
+    sat = held = 0
+    resets = set(sc.reset_at)
+    last_cmd = [0.0] * ir.nu
+    u = np.zeros((nu_p, 1))
+    for k in range(sc.steps):
+        y = side.outputs()
+        y_rows[k] = y[:, 0]
+        meas = side.measure(y)[:, 0].astype(cast).astype(float).tolist()
+        if k in sc.corrupt:
+            for i, v in sc.corrupt[k].items():
+                meas[i] = v
+        ref = refs[k]
+        inputs.append((*ref, *meas))
+        if k in resets:
+            hold = list(last_cmd)
+            codes.append(ctl.reset(hold, ref, meas))
+            if isinstance(ctl, RefController):
+                exact_ok.append(all(
+                    exact_reset_exists(float(ctl.ref.reset_rest(ctl.state, ref, meas, j)),
+                                       hold[j], ir.dtype)
+                    for j in range(ir.nu) if ir.commands[j].reset_state is not None))
+            cmd = ctl.step(ref, meas)
+            jumps.append(max(abs(cmd[j] - hold[j]) for j in range(ir.nu)))
+        else:
+            cmd = ctl.step(ref, meas)
+        snap = ctl.snapshot()
+        sat += bool(snap[-1] & 4)
+        held += bool(snap[-1] & 3)
+        cmds.append(tuple(bits(x, dtype) for x in cmd))
+        states.append(snap)
+        cmd_rows.append(cmd)
+        last_cmd = list(cmd)
+        applied = [float(x) for x in cmd]
+        if delay:
+            applied, pending = pending, applied
+        u[:, 0] = dists[k]
+        for j, pi in enumerate(ui):
+            u[pi, 0] += applied[j]
+        if k in sc.stuck:
+            for j, v in sc.stuck[k].items():
+                u[ui[j], 0] = v + dists[k][ui[j]]
+        xps[k] = side.update(u)[:, 0]
+    return Trace(cmds, states, xps.view(np.uint64), np.array(cmd_rows, dtype=float).reshape(
+        sc.steps, ir.nu), y_rows, jumps, codes, sat, held, inputs, sorted(resets), exact_ok)
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from ..codegen.supervisor_ir import STATUS_INVALID_MODE
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..errors import CheckFailed, ConfigError
 from .compile import CModule, load
+from .environment import resolve
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -132,6 +133,7 @@ class MissionResult:
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
+    environment: dict[str, Any] | None = None
 
     @property
     def passed(self) -> bool:
@@ -150,6 +152,53 @@ class MissionResult:
         from .mission_report import format_mission
 
         return format_mission(self)
+
+    def to_json(self) -> dict[str, Any]:
+        """``cdmgen verify --json`` of a supervisor: ``passed``, ``selftest``, ``mission``.
+
+        ``mission`` holds what the mission flight measures today: ``plant``, ``steps``,
+        ``bit_exact``, ``transitions`` (taken, with step, time, modes, guard and jump),
+        ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
+        ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
+        ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
+        mode scenarios; the mission flight itself is ideal until it flies the 6-DOF model).
+        """
+        env = self.environment or {}
+
+        def fin(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        phi = [p.phi_max for p in self.phases if np.isfinite(p.phi_max)]
+        theta = [p.theta_max for p in self.phases if np.isfinite(p.theta_max)]
+        return {
+            "passed": self.passed, "name": self.name, "dtype": self.dtype,
+            "source": self.source,
+            "selftest": {"code": self.selftest, "passed": self.selftest == 0},
+            "scenarios": [{"name": f"{m.mode}: {m.name}", "steps": m.steps,
+                           "bit_exact": m.bit_exact, "first_mismatch": m.first_mismatch,
+                           "figures": {}} for m in self.mode_scenarios],
+            "mission": {
+                "plant": self.plant, "steps": self.steps, "bit_exact": self.bit_exact,
+                "first_mismatch": self.first_mismatch,
+                "transitions": [{"step": w.step, "time": w.time, "from": w.src, "to": w.dst,
+                                 "guard": w.guard, "jump": w.jump} for w in self.switches],
+                "transition_counts": dict(zip(self.transitions, self.taken, strict=False)),
+                "heading_change_deg": None,
+                "max_abs": {"phi": max(phi) if phi else None,
+                            "theta": max(theta) if theta else None},
+                "phases": [{"name": p.name, "start": p.start, "end": p.end,
+                            "speed_error_max": fin(p.speed_error_max),
+                            "speed_error_end": fin(p.speed_error_end),
+                            "theta_max": fin(p.theta_max), "phi_max": fin(p.phi_max),
+                            "peak_command": fin(p.peak_command), "modes": p.modes}
+                           for p in self.phases],
+                "failures": list(self.failures),
+                "actuators": env.get("actuators"), "sensors": env.get("sensors"),
+                "turbulence": env.get("turbulence"),
+                "environment_in": ["mode scenarios"] if env else [],
+            },
+            "notes": list(self.notes),
+        }
 
 
 # --------------------------------------------------------------------------- C access
@@ -409,8 +458,9 @@ def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
         plant = res.design.plant.matrices()
         v = res.config.verify
         k_reset = round((v.doublet.start + 1.5 * v.doublet.width) / res.ir.sample_time)
-        chosen = [Scenario(NOMINAL[0], plant, ref, dist),
-                  Scenario(NOMINAL[1], plant, ref, dist, reset_at=(k_reset,))]
+        env = resolve(res)
+        chosen = [Scenario(NOMINAL[0], plant, ref, dist, env=env),
+                  Scenario(NOMINAL[1], plant, ref, dist, reset_at=(k_reset,), env=env)]
         u_idx, y_idx = plant_indices(res.design, res.controller)
         runs = run_scenarios(mod, res.ir, chosen, u_idx, y_idx, res.ir.sample_time,
                              res.config.discretization.computation_delay)
@@ -492,7 +542,14 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode), rate_limit=run.rate)
+                         tuple(per_mode), rate_limit=run.rate,
+                         environment=_environment_labels(sb))
+
+
+def _environment_labels(sb: SupervisorBuild) -> dict[str, Any] | None:
+    """The servos, sensors and gusts of the first mode's config (one verify section)."""
+    env = resolve(sb.modes[0]) if sb.modes else None
+    return None if env is None else env.labels
 
 
 __all__ = ["MissionResult", "Switch", "c_snapshot", "fly", "mission_failures", "ref_snapshot",

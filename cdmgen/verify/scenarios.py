@@ -25,6 +25,7 @@ from ..codegen.ir import ControllerIR
 from ..errors import DesignError
 from ..plant.core import PlantMatrices
 from ..plant.core import build as build_plant
+from .environment import resolve
 from .loop import RefController, Scenario, doublet, pulse, simulate
 
 Array = NDArray[np.float64]
@@ -252,7 +253,35 @@ def build_scenarios(res: BuildResult) -> tuple[list[Scenario], list[str]]:
                         np.zeros((n, len(res.design.plant.inputs))), corrupt=corrupt,
                         note=f"seed {v.seed}: {len(corrupt)} corrupted samples (NaN, +/-Inf, "
                              "huge, subnormal, noise)"))
+    env = resolve(res)
+    if env is not None:   # the servos, sensors and gusts on the plant side of every scenario
+        out = [replace(sc, env=env) for sc in out]
+        notes.append(environment_note(env.labels))
     return out, notes
+
+
+def environment_note(labels: dict[str, object]) -> str:
+    """One line naming the servos, sensors and gusts of the loops (verify's notes)."""
+    parts = []
+    acts = labels.get("actuators") or {}
+    assert isinstance(acts, dict)
+    if acts:
+        parts.append("servos " + ", ".join(
+            f"{k} {a['bandwidth_rad_s']:g} rad/s zeta {a['damping']:g}"
+            + (f" rate {a['rate_limit']:g}/s" if a["rate_limit"] is not None else "")
+            for k, a in acts.items()))
+    sens = labels.get("sensors") or {}
+    assert isinstance(sens, dict)
+    if sens:
+        parts.append("sensors " + ", ".join(
+            f"{k} (" + ", ".join(f"{n} {val:g}" for n, val in s.items()
+                                 if n != "delay_frames" and val) + ")"
+            for k, s in sens.items()))
+    turb = labels.get("turbulence")
+    if isinstance(turb, dict):
+        parts.append(f"Dryden {turb['intensity']} turbulence (at {turb['speed_ft_s']:.3g} "
+                     f"ft/s, {turb['altitude_ft']:g} ft, seed {turb['seed']})")
+    return "plant side: " + "; ".join(parts) + " (verify.actuators / sensors / turbulence)"
 
 
 STUCK_RESOLUTION = 1 / 40  # of the doublet width: the step of the stuck-time search
