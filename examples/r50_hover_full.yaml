@@ -88,3 +88,24 @@ verify:
   # and the acceptance grid of issue 10, +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr (64 corners),
   # closed around the sampled coupled model (eigenvalues)
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}
+  # The plant side of every closed loop (verify.actuators / sensors / turbulence). ASSUMPTIONS,
+  # illustrative, not R-50 data (the identified model has no servo or sensor data): a
+  # hobby-class digital servo on every command, second order at 60 rad/s, damping 0.7, and a
+  # rate of 10 normalized units/s (full travel in 0.2 s); ArduPilot's SITL likewise simulates
+  # servo lag by a servo rate limit (SIM_SERVO_SPEED). Sensors: GPS-class velocity noise,
+  # an attitude estimate one frame (10 ms) late, and light Dryden turbulence. With these
+  # servos the loop still tolerates about 25 ms more delay on every command (verify prints
+  # the tolerance of the ideal loop: 29 rad/s, 49 ms).
+  actuators:
+    d_lon: {bandwidth: 60, damping: 0.7, rate_limit: 10}
+    d_col: {bandwidth: 60, damping: 0.7, rate_limit: 10}
+    d_lat: {bandwidth: 60, damping: 0.7, rate_limit: 10}
+    d_ped: {bandwidth: 60, damping: 0.7, rate_limit: 10}
+  sensors:
+    u: {noise_std: 0.1}
+    v: {noise_std: 0.1}
+    w: {noise_std: 0.1}
+    theta: {delay: 0.01, noise_std: 0.002}
+    phi: {delay: 0.01, noise_std: 0.002}
+    r: {noise_std: 0.005}
+  turbulence: {model: dryden, intensity: light, seed: 18}

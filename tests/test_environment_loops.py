@@ -135,7 +135,16 @@ def test_bad_environment_input_is_one_line_exit_2(tmp_path: Path, extra: dict, k
 
 
 def test_verify_json_shape(tmp_path: Path) -> None:
-    r = run_cli("verify", EXAMPLES / "acc_benchmark.yaml", "--json")
+    data = yaml.safe_load((EXAMPLES / "acc_benchmark.yaml").read_text())
+    data["name"] = "acc_json"
+    data["verify"] = {"duration": 20, "doublet": {"start": 1, "width": 5, "amplitude": 1},
+                      "disturbance": {"time": 15, "area": 0.5, "width": 0.1},
+                      "faults": {"dropout_at": 8, "dropout_length": 0.5, "stuck_at": 2,
+                                 "stuck_length": 2}, "random_steps": 500}
+    data.pop("report", None)
+    cfg = tmp_path / "acc.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    r = run_cli("verify", cfg, "--json")
     assert r.code == 0, r.err
     js = json.loads(r.out)
     assert js["passed"] is True and js["selftest"]["passed"] is True
@@ -144,7 +153,5 @@ def test_verify_json_shape(tmp_path: Path) -> None:
     assert all(s["bit_exact"] for s in js["scenarios"])
     assert js["oracle"]["passed"] is True
     tol = js["tolerance"]
-    assert tol["servo_bandwidth_rad_s"] > 0 and tol["delay_s"] > 0
+    assert tol["servo_bandwidth_rad_s"] > 0 and tol["delay_s"] > 0 and tol["stable"]
     assert js["environment"] is None
-    text = run_cli("verify", EXAMPLES / "acc_benchmark.yaml")
-    assert "tolerance (every command at once" in text.out

@@ -328,6 +328,7 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
     from .scenarios import nominal_inputs
 
     ir = res.ir
+    env = resolve(res)        # bad verify.actuators / sensors / turbulence: exit 2 at once
     with tempfile.TemporaryDirectory(prefix="cdmgen-verify-") as tmp:
         mod, where = load_generated(res, src_dir, Path(tmp))
         selftest = int(mod.func("selftest")())
@@ -366,7 +367,6 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
         oracle = check_oracle(res)
     except Exception as err:  # a check that cannot run fails loudly, never passes
         oracle = not_checked(res.controller.tracked, f"{type(err).__name__}: {err}")
-    env = resolve(res)
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
                         res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
