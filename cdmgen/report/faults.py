@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from ..build import BuildResult, plant_indices
 from ..codegen.ir import ControllerIR
 from ..verify import JitterPoint, fault_figures, jitter_study
+from ..verify.environment import resolve
 from ..verify.loop import RefController, Scenario, Trace, simulate
 from ..verify.scenarios import fault_scenarios, nominal_inputs, tracked_output
 from .variants import Variant
@@ -182,8 +183,9 @@ def faults(v: Variant, with_runs: bool = False) -> Faults:
     plant = res.design.plant.matrices()
     ref, dist = nominal_inputs(res)
     skipped: list[str] = []
-    scenarios = [Scenario(NOMINAL, plant, ref, dist),
-                 *fault_scenarios(res, plant, ref, dist, skipped)]
+    env = resolve(res)     # verify's servos, sensors and gusts, as its scenarios fly them
+    scenarios = [replace(sc, env=env) for sc in (
+        Scenario(NOMINAL, plant, ref, dist), *fault_scenarios(res, plant, ref, dist, skipped))]
     u_idx, y_idx = plant_indices(res.design, res.controller)
     delay = res.config.discretization.computation_delay
     traces: dict[str, Trace] = {}

@@ -25,10 +25,9 @@ from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
 from .coupled import CoupledCheck, coupled_check, format_coupled
+from .environment import resolve
 from .loop import Scenario, Trace
 from .oracle import OracleResult, check_oracle, not_checked
-from .tolerance import Tolerance, tolerance
-from .environment import resolve
 from .scenarios import (
     STUCK_RESOLUTION,
     build_scenarios,
@@ -36,6 +35,7 @@ from .scenarios import (
     scenario_key,
     tracked_output,
 )
+from .tolerance import Tolerance, tolerance
 
 Array = NDArray[np.float64]
 
