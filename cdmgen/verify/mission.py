@@ -26,14 +26,18 @@ from typing import Any
 
 import numpy as np
 
+from ..build import plant_indices
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import exact_reset_exists
 from ..codegen.render import render
+from ..codegen.sizing import nominal_inputs
 from ..codegen.supervisor_ir import STATUS_INVALID_MODE
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..errors import CheckFailed, ConfigError
+from .batch import run_scenarios
 from .compile import CModule, load
 from .environment import resolve
+from .loop import Scenario
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -44,161 +48,12 @@ from .mission_plant import (
     step_inputs,
 )
 from .mission_rate import RateCheck, RateFigures
+from .mission_result import MissionResult, ModeScenario, PhaseFigures, Switch
 from .mission_state import _describe, _float_bits, _light_copy, c_snapshot, ref_snapshot
 
 #: the mission must end within this share of the cruise speed of its final reference
 END_SPEED_SHARE = 0.05
 NOMINAL = ("doublet + impulse", "reset mid-run (bumpless)")
-
-
-@dataclass(frozen=True)
-class Switch:
-    """A transition taken in the mission.
-
-    Attributes
-    ----------
-    step : int
-        The step it was taken in (0-based).
-    time : float
-        [s].
-    src, dst, guard : str
-        Modes and the guard's text.
-    jump : float
-        Largest |command at the switch - command in force| over the commands.
-    ulps : int
-        The same in units in the last place of the target type.
-    exact_possible : bool
-        An exact hand-over exists for every command (else the nearest value is the promise).
-    grid_ulps : float
-        The jump in units of the spacing of the sum the held command is rebuilt in (the
-        larger of the rest of the command and the command itself): at most 1 when the
-        nearest value was taken.
-    """
-
-    step: int
-    time: float
-    src: str
-    dst: str
-    guard: str
-    jump: float
-    ulps: int
-    exact_possible: bool
-    grid_ulps: float = 0.0
-
-
-@dataclass(frozen=True)
-class PhaseFigures:
-    """Tracking in one phase: largest and final speed error, attitude, mode time shares."""
-
-    name: str
-    start: float
-    end: float
-    speed_error_max: float
-    speed_error_end: float
-    theta_max: float
-    phi_max: float
-    peak_command: float
-    modes: dict[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class ModeScenario:
-    """One of today's scenarios run on one mode's controller alone."""
-
-    mode: str
-    name: str
-    steps: int
-    bit_exact: bool
-    first_mismatch: str
-
-
-@dataclass(frozen=True)
-class MissionResult:
-    """Everything the mission verification measured (``text()`` is what verify prints)."""
-
-    name: str
-    dtype: str
-    source: str
-    selftest: int
-    steps: int
-    bit_exact: bool
-    first_mismatch: str
-    plant: str
-    switches: tuple[Switch, ...]
-    phases: tuple[PhaseFigures, ...]
-    transitions: tuple[str, ...]
-    taken: tuple[int, ...]
-    seen: tuple[tuple[bool, bool], ...]
-    failures: tuple[str, ...]
-    mode_scenarios: tuple[ModeScenario, ...]
-    notes: tuple[str, ...] = ()
-    rate_limit: RateFigures | None = None
-    environment: dict[str, Any] | None = None
-
-    @property
-    def passed(self) -> bool:
-        """True when every check passed."""
-        return (self.selftest == 0 and self.bit_exact and not self.failures
-                and all(s.bit_exact for s in self.mode_scenarios)
-                and bool(self.mode_scenarios))
-
-    @property
-    def ok(self) -> bool:
-        """Alias of :attr:`passed` (as :class:`~cdmgen.verify.VerifyResult`)."""
-        return self.passed
-
-    def text(self) -> str:
-        """The report ``cdmgen verify`` prints."""
-        from .mission_report import format_mission
-
-        return format_mission(self)
-
-    def to_json(self) -> dict[str, Any]:
-        """``cdmgen verify --json`` of a supervisor: ``passed``, ``selftest``, ``mission``.
-
-        ``mission`` holds what the mission flight measures today: ``plant``, ``steps``,
-        ``bit_exact``, ``transitions`` (taken, with step, time, modes, guard and jump),
-        ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
-        ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
-        ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
-        mode scenarios; the mission flight itself is ideal until it flies the 6-DOF model).
-        """
-        env = self.environment or {}
-
-        def fin(x: float) -> float | None:
-            return float(x) if np.isfinite(x) else None
-
-        phi = [p.phi_max for p in self.phases if np.isfinite(p.phi_max)]
-        theta = [p.theta_max for p in self.phases if np.isfinite(p.theta_max)]
-        return {
-            "passed": self.passed, "name": self.name, "dtype": self.dtype,
-            "source": self.source,
-            "selftest": {"code": self.selftest, "passed": self.selftest == 0},
-            "scenarios": [{"name": f"{m.mode}: {m.name}", "steps": m.steps,
-                           "bit_exact": m.bit_exact, "first_mismatch": m.first_mismatch,
-                           "figures": {}} for m in self.mode_scenarios],
-            "mission": {
-                "plant": self.plant, "steps": self.steps, "bit_exact": self.bit_exact,
-                "first_mismatch": self.first_mismatch,
-                "transitions": [{"step": w.step, "time": w.time, "from": w.src, "to": w.dst,
-                                 "guard": w.guard, "jump": w.jump} for w in self.switches],
-                "transition_counts": dict(zip(self.transitions, self.taken, strict=False)),
-                "heading_change_deg": None,
-                "max_abs": {"phi": max(phi) if phi else None,
-                            "theta": max(theta) if theta else None},
-                "phases": [{"name": p.name, "start": p.start, "end": p.end,
-                            "speed_error_max": fin(p.speed_error_max),
-                            "speed_error_end": fin(p.speed_error_end),
-                            "theta_max": fin(p.theta_max), "phi_max": fin(p.phi_max),
-                            "peak_command": fin(p.peak_command), "modes": p.modes}
-                           for p in self.phases],
-                "failures": list(self.failures),
-                "actuators": env.get("actuators"), "sensors": env.get("sensors"),
-                "turbulence": env.get("turbulence"),
-                "environment_in": ["mode scenarios"] if env else [],
-            },
-            "notes": list(self.notes),
-        }
 
 
 # --------------------------------------------------------------------------- C access
@@ -442,11 +297,6 @@ def _phase_figures(sb: SupervisorBuild, run: _Run, family: PlantFamily) -> list[
 
 def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
     """Today's nominal scenarios on each mode's controller alone (its condition's plant)."""
-    from ..build import plant_indices
-    from .batch import run_scenarios
-    from .loop import Scenario
-    from .scenarios import nominal_inputs
-
     out = []
     for m, res in zip(sb.ir.modes, sb.modes, strict=True):
         src = work / f"mode_{m.name}"
