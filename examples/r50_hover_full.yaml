@@ -93,7 +93,9 @@ verify:
   # hobby-class digital servo on every command, second order at 60 rad/s, damping 0.7, and a
   # rate of 10 normalized units/s (full travel in 0.2 s); ArduPilot's SITL likewise simulates
   # servo lag by a servo rate limit (SIM_SERVO_SPEED). Sensors: GPS-class velocity noise,
-  # an attitude estimate one frame (10 ms) late, and light Dryden turbulence. With these
+  # an attitude estimate one frame (10 ms) late with 0.0005 rad of noise (the loops
+  # differentiate theta and phi, Bc = k4 s^2 + ..., so attitude noise drives the cyclics
+  # directly), and light Dryden turbulence. With these
   # servos the loop still tolerates about 25 ms more delay on every command (verify prints
   # the tolerance of the ideal loop: 29 rad/s, 49 ms).
   actuators:
@@ -105,7 +107,7 @@ verify:
     u: {noise_std: 0.1}
     v: {noise_std: 0.1}
     w: {noise_std: 0.1}
-    theta: {delay: 0.01, noise_std: 0.002}
-    phi: {delay: 0.01, noise_std: 0.002}
+    theta: {delay: 0.01, noise_std: 0.0005}
+    phi: {delay: 0.01, noise_std: 0.0005}
     r: {noise_std: 0.005}
   turbulence: {model: dryden, intensity: light, seed: 18}

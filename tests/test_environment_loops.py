@@ -155,3 +155,29 @@ def test_verify_json_shape(tmp_path: Path) -> None:
     tol = js["tolerance"]
     assert tol["servo_bandwidth_rad_s"] > 0 and tol["delay_s"] > 0 and tol["stable"]
     assert js["environment"] is None
+
+
+def test_mission_json_shape() -> None:
+    """The supervisor's ``verify --json`` object from a MissionResult (its fields as given)."""
+    from cdmgen.verify.mission_result import MissionResult, ModeScenario, PhaseFigures, Switch
+
+    labels = {"actuators": {"d_lon": {"bandwidth_rad_s": 60.0, "damping": 0.7,
+                                      "rate_limit": 10.0}},
+              "sensors": {"theta": {"delay_s": 0.01}}, "turbulence": None}
+    r = MissionResult("m", "float32", "a fresh build", 0, 100, True, "", "plant", (
+        Switch(10, 0.1, "hover", "forward", "u > 10", 0.0, 0, True),), (
+        PhaseFigures("hover", 0.0, 1.0, 0.5, 0.1, 0.02, 0.03, 0.2, {"hover": 1.0}),
+        PhaseFigures("cruise", 1.0, 2.0, 0.5, 0.1, 0.05, float("nan"), 0.2)),
+        ("hover -> forward",), (1,), ((True, True),), (),
+        (ModeScenario("hover", "doublet + impulse", 100, True, ""),), environment=labels)
+    js = json.loads(json.dumps(r.to_json()))
+    m = js["mission"]
+    assert js["passed"] is True and js["scenarios"][0]["name"] == "hover: doublet + impulse"
+    assert {"plant", "steps", "bit_exact", "transitions", "heading_change_deg", "max_abs",
+            "actuators", "sensors", "turbulence"} <= set(m)
+    assert m["max_abs"] == {"phi": 0.03, "theta": 0.05}
+    assert m["transitions"][0]["from"] == "hover" and m["transition_counts"] == {
+        "hover -> forward": 1}
+    assert m["actuators"]["d_lon"]["rate_limit"] == 10.0
+    assert m["environment_in"] == ["mission flight", "mode scenarios"]
+    assert m["phases"][1]["phi_max"] is None

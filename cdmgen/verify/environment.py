@@ -32,7 +32,7 @@ from ..plant.actuators import Servo, augment, limit
 from ..plant.sensors import Sensor, SensorBank
 from ..plant.turbulence import Dryden, GustField, gust_columns
 from .compile import CModule
-from .plant import LaneAffine
+from .plant import LaneAffine, compiled_rows
 
 Array = NDArray[np.float64]
 PlantMatrices = tuple[Array, Array, Array, Array]
@@ -86,8 +86,11 @@ class LoopEnvironment:
                 [n + 2 * i + 1 for i in range(len(self.servos))])
 
 
-def resolve(res: BuildResult) -> LoopEnvironment | None:
+def resolve(res: BuildResult, strict: bool = True) -> LoopEnvironment | None:
     """The loop environment of a build; None when the config gives none.
+
+    ``strict=False`` (a supervisor's mode, whose commands and measurements are a part of the
+    supervisor's): names the mode does not command or measure are skipped, not refused.
 
     Raises
     ------
@@ -107,12 +110,16 @@ def resolve(res: BuildResult) -> LoopEnvironment | None:
     t = res.ir.sample_time
     servos = []
     for name, a in env.actuators:
+        if name not in cmds and not strict:
+            continue
         if name not in cmds:
             raise src.error(f"verify.actuators.{name}", f"not a command of the controller "
                             f"(commands: {', '.join(cmds)})")
         servos.append((pl.inputs.index(name), Servo(a.bandwidth, a.damping, a.rate_limit)))
     sensors = {m: Sensor() for m in meas}
     for name, s in env.sensors:
+        if name not in meas and not strict:
+            continue
         if name not in meas:
             raise src.error(f"verify.sensors.{name}", f"not a measured signal of the "
                             f"controller (measured: {', '.join(meas)})")
@@ -201,6 +208,9 @@ class PlantSide:
             self._ffi = mod.ffi
             self._upd_m = np.ascontiguousarray(upd[0] if shared else np.stack(upd))
             self._out_m = np.ascontiguousarray(out[0] if shared else np.stack(out))
+        elif lanes == 1:   # one run: Python floats, the same sums in the same order
+            self._upd_f = compiled_rows(upd[0].tolist())
+            self._out_f = compiled_rows(out[0].tolist())
         else:
             def lanes_last(ms: list[Array]) -> Array:
                 return ms[0] if shared else np.stack(ms, axis=2)
@@ -208,6 +218,7 @@ class PlantSide:
             um, om = lanes_last(upd), lanes_last(out)
             self._upd = LaneAffine(um[:, :self.n], um[:, self.n:], range(self.n))
             self._out = LaneAffine(om[:, :self.n], om[:, self.n:], range(self.p))
+        self._scalar = mod is None and lanes == 1
         self.z = np.zeros((self.n + self.m, lanes))     # [x; inputs held]
         self._y = np.zeros((self.p, lanes))
         self._nx = np.zeros((self.n, lanes))
@@ -237,6 +248,9 @@ class PlantSide:
         if self._mod is not None:
             self._c(self._out_m, self.p, self._y)
             return self._y
+        if self._scalar:
+            self._y[:, 0] = self._out_f(*self.z[:, 0].tolist())
+            return self._y
         return self._out(self.z[:self.n], self.z[self.n:], self._y)
 
     def measure(self, y: Array) -> Array:
@@ -252,6 +266,8 @@ class PlantSide:
             y_prev = self.z[self._ys].copy() if self._limited else None
             if self._mod is not None:
                 self._c(self._upd_m, n, self._nx)
+            elif self._scalar:
+                self._nx[:, 0] = self._upd_f(*self.z[:, 0].tolist())
             else:
                 self._upd(self.z[:n], self.z[n:], self._nx)
             self.z[:n] = self._nx

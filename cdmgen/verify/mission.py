@@ -38,6 +38,7 @@ from .batch import run_scenarios
 from .compile import CModule, load
 from .environment import resolve
 from .loop import Scenario
+from .mission_env import mission_environment, mission_side
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -192,9 +193,16 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     prev = [f(0.0)] * ir.nu
     rate = RateCheck(ir) if ir.rate_limit is not None else None
     since = -1  # steps since the last switch (-1: none yet)
+    side = mission_side(sb, family, y_idx)
     for k in range(n):
-        y = family.c @ x
-        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        if side is None:
+            y = family.c @ x
+            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        else:   # servos, sensors and gusts on the plant side (verify.actuators ...)
+            y = side.outputs()
+            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f,
+                                     side.measure(y))
+            x = side.plant_state
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
         for i, v in enumerate(meas):
@@ -256,8 +264,12 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
         u_plant[u_idx] = applied
-        phi_m, gam = family.step_matrices(float(x[i_speed]))
-        x = phi_m @ x + gam @ u_plant
+        if side is None:
+            phi_m, gam = family.step_matrices(float(x[i_speed]))
+            x = phi_m @ x + gam @ u_plant
+        else:
+            side.update(u_plant, float(x[i_speed]))
+            x = side.plant_state
         if len(run.failures) > 20:
             break
     run.seen = [list(p) for p in st.seen]
@@ -308,7 +320,7 @@ def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
         plant = res.design.plant.matrices()
         v = res.config.verify
         k_reset = round((v.doublet.start + 1.5 * v.doublet.width) / res.ir.sample_time)
-        env = resolve(res)
+        env = resolve(res, strict=False)
         chosen = [Scenario(NOMINAL[0], plant, ref, dist, env=env),
                   Scenario(NOMINAL[1], plant, ref, dist, reset_at=(k_reset,), env=env)]
         u_idx, y_idx = plant_indices(res.design, res.controller)
@@ -397,8 +409,8 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
 
 
 def _environment_labels(sb: SupervisorBuild) -> dict[str, Any] | None:
-    """The servos, sensors and gusts of the first mode's config (one verify section)."""
-    env = resolve(sb.modes[0]) if sb.modes else None
+    """The servos, sensors and gusts of the mission (one verify section for every mode)."""
+    env = mission_environment(sb, plant_family(sb))
     return None if env is None else env.labels
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
+from .mission_env import mission_side
 from .mission_plant import (
     SPEED,
     failure_windows,
@@ -91,9 +92,16 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * sb.ir.nu
     out = MissionFlight()
+    side = mission_side(sb, fam, y_idx)
     for k in range(n):
-        y = fam.c @ x
-        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        if side is None:
+            y = fam.c @ x
+            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        else:   # servos, sensors and gusts on the plant side (verify.actuators ...)
+            y = side.outputs()
+            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f,
+                                     side.measure(y))
+            x = side.plant_state
         out.states.append(copy_state(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
         before = st.mode
@@ -121,8 +129,12 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
         u[u_idx] = applied
-        phi, gam = fam.step_matrices(float(x[i_speed]))
-        x = phi @ x + gam @ u
+        if side is None:
+            phi, gam = fam.step_matrices(float(x[i_speed]))
+            x = phi @ x + gam @ u
+        else:
+            side.update(u, float(x[i_speed]))
+            x = side.plant_state
     return out
 
 

@@ -75,7 +75,8 @@ def failure_windows(m: MissionSpec, sample_time: float) -> list[tuple[str, int, 
 
 
 def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int, int]],
-                i_ref: int, uref: Array, nr: int, real: Any) -> tuple[list[Any], list[Any]]:
+                i_ref: int, uref: Array, nr: int, real: Any, sensed: Array | None = None
+                ) -> tuple[list[Any], list[Any]]:
     """The supervisor's references and measurements at mission step ``k``.
 
     Parameters
@@ -96,13 +97,16 @@ def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int
         Number of references.
     real : type
         The target type (``numpy.float32`` or ``numpy.float64``).
+    sensed : ndarray, optional
+        The sensors' readings of the measurements (:mod:`cdmgen.verify.mission_env`), in
+        place of ``y[y_idx]``.
 
     Returns
     -------
     refs, meas : list
         The values in the target type.
     """
-    meas = [real(y[i]) for i in y_idx]
+    meas = [real(y[i]) for i in y_idx] if sensed is None else [real(v) for v in sensed]
     for i, k0, k1 in windows:
         if k0 <= k < k1:
             meas[i] = real(np.nan)

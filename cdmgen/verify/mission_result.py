@@ -118,7 +118,7 @@ class MissionResult:
         ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
         ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
         ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
-        mode scenarios; the mission flight itself is ideal until it flies the 6-DOF model).
+        mission flight and the mode scenarios).
         """
         env = self.environment or {}
 
@@ -152,7 +152,7 @@ class MissionResult:
                 "failures": list(self.failures),
                 "actuators": env.get("actuators"), "sensors": env.get("sensors"),
                 "turbulence": env.get("turbulence"),
-                "environment_in": ["mode scenarios"] if env else [],
+                "environment_in": ["mission flight", "mode scenarios"] if env else [],
             },
             "notes": list(self.notes),
         }
