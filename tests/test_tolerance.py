@@ -135,3 +135,45 @@ def test_tolerance_fails_loudly_on_an_unstable_loop(hover_full: tuple) -> None:
     tol = tolerance(plant, u_idx, y_idx, bad, nr, False)
     assert not tol.stable and tol.delay_s == 0.0
     assert "UNSTABLE" in tol.text()
+
+
+def lifted_radius(man: dict, fine: int, m: int) -> float:
+    """Spectral radius of the loop with ``m`` fine steps (T / fine each) of command delay.
+
+    Built independently of the fractional-delay model: the plant integrated over fine ZOH
+    steps, each applying the command of the controller period it falls in after the delay,
+    and the one-period map assembled column by column from unit states.
+    """
+    a, b = r50_13(dict(DATA["hover"]))
+    ak, by, ck, dy, cmd, meas = _loop_parts(man)
+    t = man["sample_time"]
+    h = t / fine
+    n, nu, nc = 13, len(cmd), ak.shape[0]
+    e = scipy.linalg.expm(np.block([[a, b[:, cmd]], [np.zeros((nu, n + nu))]]) * h)
+    ad, bd = e[:n, :n], e[:n, n:]
+    cy = np.eye(n)[meas]
+    depth = m // fine + 1                 # past commands the delay can reach
+    size = n + nc + nu * depth
+
+    def period(s: np.ndarray) -> np.ndarray:
+        xp, xc = s[:n], s[n:n + nc]
+        past = [s[n + nc + nu * i:n + nc + nu * (i + 1)] for i in range(depth)]  # u[k-1-i]
+        u_k = ck @ xc + dy @ (cy @ xp)
+        hist = [u_k, *past]                 # hist[j] = u[k - j]
+        x = xp.copy()
+        for i in range(fine):
+            j = -((i - m) // fine)          # the period of the command in force, back from k
+            x = ad @ x + bd @ hist[j]
+        xc_next = ak @ xc + by @ (cy @ xp)
+        return np.concatenate([x, xc_next, *hist[:depth]])
+
+    mm = np.column_stack([period(col) for col in np.eye(size)])
+    return float(np.max(np.abs(np.linalg.eigvals(mm))))
+
+
+def test_fractional_delay_model_equals_an_independent_lifted_loop(hover_full: tuple) -> None:
+    _res, args, man = hover_full
+    t = man["sample_time"]
+    for m in (3, 7, 13, 48):             # 3 ms, 7 ms, 13 ms, 48 ms at T / 10
+        assert radius(delay_matrix(*args, m * t / 10)) == pytest.approx(
+            lifted_radius(man, 10, m), abs=2e-5), m
