@@ -111,7 +111,7 @@ def parse_environment(node: Node) -> EnvironmentSpec:
     """Read ``actuators``, ``sensors`` and ``turbulence`` of the ``verify`` node."""
     acts = []
     for name, sub in _named(node.child("actuators"), "command"):
-        sub.mapping(("bandwidth", "damping", "rate_limit"))
+        sub.mapping()
         bw = sub.req("bandwidth").number(positive=True)
         if bw > 1e5:
             raise sub.req("bandwidth").error("at most 1e5 rad/s")
@@ -122,7 +122,7 @@ def parse_environment(node: Node) -> EnvironmentSpec:
         acts.append((name, ActuatorSpec(bw, damp, rate)))
     sens = []
     for name, sub in _named(node.child("sensors"), "signal"):
-        sub.mapping(("delay", "noise_std", "bias", "quantum"))
+        sub.mapping()
         vals = {}
         for k in ("delay", "noise_std", "quantum"):
             vals[k] = sub.req(k).number(nonnegative=True) if sub.has(k) else 0.0
@@ -133,7 +133,7 @@ def parse_environment(node: Node) -> EnvironmentSpec:
     turb = None
     tn = node.child("turbulence")
     if tn is not None:
-        tn.mapping(("model", "intensity", "seed", "altitude"))
+        tn.mapping()
         alt = tn.req("altitude").number(positive=True) if tn.has("altitude") else 50.0
         if alt >= 1000:
             raise tn.req("altitude").error("the low-altitude Dryden model holds below 1000 ft")
