@@ -517,7 +517,7 @@ def trim(config: Any, u0: float | None = None, *, v0: float = 0.0, w0: float = 0
     """Trim the nonlinear 6-DOF R-50 of a config at a forward speed and linearise it there.
 
     The model is rigid-body nonlinear with linear aerodynamics about hover
-    (:mod:`cdmgen.plant.sixdof`); its parameters are the config's (``plant.condition`` and
+    (``cdmgen.plant.sixdof``); its parameters are the config's (``plant.condition`` and
     ``plant.parameters``, as the linear model's).
 
     Parameters

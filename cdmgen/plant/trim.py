@@ -44,7 +44,7 @@ class Trim:
     u0, v0, w0 : float
         Body-axis trim velocities [ft/s].
     x : ndarray, shape (13,)
-        Trim states in the order of :data:`cdmgen.plant.r50.STATES_13`.
+        Trim states in the order of ``cdmgen.plant.r50.STATES_13``.
     controls : ndarray, shape (4,)
         Trim inputs ``d_lat, d_lon, d_ped, d_col`` (normalized).
     a, b : ndarray
