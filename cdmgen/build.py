@@ -16,10 +16,14 @@ from . import __version__
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
+from .codegen.margins import loop_text, sampled_margins
 from .codegen.realize import ContinuousController, controller_from_design
 from .codegen.render import render
 from .config.core import Config
 from .design import Design, design, instability_cause
+from .design.margins import VehicleMargins
+from .design.requirements import Outcome, check, resolve
+from .design.vehicle import corner_plants, perturbation_amounts
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
 
@@ -46,6 +50,10 @@ class BuildResult:
         Generated file name to text, ``manifest.json`` included.
     warnings : tuple of str
         Findings that did not stop the build.
+    margins : VehicleMargins or None
+        The sampled-data loop's margins, nominal and on the perturbation corners.
+    requirements : Outcome or None
+        The ``requirements`` checked on them (``cdmgen verify`` fails on an unmet one).
     """
 
     config: Config
@@ -56,6 +64,8 @@ class BuildResult:
     ir: ControllerIR
     files: dict[str, str]
     warnings: tuple[str, ...]
+    margins: VehicleMargins | None = None
+    requirements: Outcome | None = None
 
     def dc_gains(self) -> list[tuple[str, float]]:
         """Steady-state gain of each tracked output per unit of its reference.
@@ -141,7 +151,7 @@ def _banner(d: Design, cc: ContinuousController, dc: DiscreteController,
 
 def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
               chk: SampledDataCheck, ir: ControllerIR, files: dict[str, str],
-              warnings: list[str]) -> str:
+              warnings: list[str], margins: VehicleMargins, req: Outcome) -> str:
     r = rounded(dc, ir.dtype)
     limits = {c.name: ([c.low, c.high] if c.high is not None else None) for c in ir.commands}
     man = {
@@ -171,7 +181,9 @@ def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteCont
             "continuous_least_damping": chk.continuous_least_damping,
             "damping_lost": chk.damping_lost, "computation_delay": chk.delay,
             "poles_z": [[z.real, z.imag] for z in chk.poles_z],
+            "margins": margins.to_json(),
         },
+        "requirements": req.to_json(),
         "realization_notes": list(cc.notes),
         "warnings": warnings,
         "design": d.to_json(),
@@ -185,6 +197,39 @@ def check_sampling(d: Design, cc: ContinuousController, dc: DiscreteController,
     u_idx, y_idx = plant_indices(d, cc)
     return sampled_data_check(d.plant.matrices(), u_idx, y_idx, rounded(dc, dtype),
                               len(cc.ref), cc.loop.poles, delay)
+
+
+def vehicle_margins(cfg: Config, d: Design, cc: ContinuousController,
+                    dc: DiscreteController, dtype: str, delay: bool) -> VehicleMargins:
+    """The sampled-data loop's margins (the controller as ``dtype`` rounds it), with corners.
+
+    Parameters
+    ----------
+    cfg : Config
+        Its ``verify`` section names the perturbation corners.
+    d : Design
+        The design (its plant).
+    cc : ContinuousController
+        The commands, references and measurements.
+    dc : DiscreteController
+        The discrete controller (unrounded).
+    dtype : str
+        The target type.
+    delay : bool
+        A one-frame computation delay.
+
+    Returns
+    -------
+    VehicleMargins
+        Nominal and the corners of ``verify.coupled_perturbations`` (else
+        ``verify.perturbations``).
+    """
+    u_idx, y_idx = plant_indices(d, cc)
+    rdc = rounded(dc, dtype)
+    corners = [(label, pl.matrices()) for label, pl in corner_plants(cfg, d.plant)]
+    return sampled_margins(d.plant.matrices(), corners, u_idx, y_idx, rdc, len(cc.ref), delay,
+                           tuple(c.command for c in cc.commands), cc.meas,
+                           loop_text(rdc, dtype, delay), perturbation_amounts(cfg, d.plant))
 
 
 def build(cfg: Config) -> BuildResult:
@@ -241,11 +286,14 @@ def build(cfg: Config) -> BuildResult:
     if loss > 0.1:
         warnings.append(f"sampling loses {loss:.3f} of damping ({chk.continuous_least_damping:.3f}"
                         f" -> {chk.least_damping:.3f}); consider a shorter sample time")
+    margins = vehicle_margins(cfg, d, cc, dc, cfg.codegen.dtype, disc.computation_delay)
+    req = check(resolve(cfg.requirements, len(cc.commands)), margins)
+    warnings += req.warnings()
     ir = lower(cfg, dc, cc.ref, cc.meas, tuple(c.command for c in cc.commands),
                cc.loop.tau, _banner(d, cc, dc, chk), note)
     files = render(ir)
-    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings)
-    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings))
+    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings, margins, req)
+    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), margins, req)
     # the verify section sized to this design where the config leaves it open (the C does
     # not depend on it; verify, wcet and report read the sized values)
     from .verify.defaults import sized_to
@@ -262,4 +310,4 @@ def float64_variant(res: BuildResult) -> ControllerIR:
 
 
 __all__ = ["BuildResult", "DesignError", "build", "check_sampling", "float64_variant",
-           "plant_indices"]
+           "plant_indices", "vehicle_margins"]

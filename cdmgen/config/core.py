@@ -37,6 +37,7 @@ from .expr import (
     read_parameters,
     read_units,
 )
+from .requirements import RequirementsSpec, parse_requirements
 from .schema import Node, check_c_identifier
 from .yamlsrc import Source, load, loads
 
@@ -201,6 +202,8 @@ class Config:
     supervisor : SupervisorSpec or None
         A supervisor config's modes and transitions (``conditions`` and ``supervisor``);
         then ``plant`` and ``design`` are those of the initial mode.
+    requirements : RequirementsSpec
+        The margins and damping the finished vehicle must keep (``requirements``).
     """
 
     name: str
@@ -216,6 +219,7 @@ class Config:
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
     supervisor: SupervisorSpec | None = None
+    requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -223,7 +227,7 @@ class Config:
 
 
 ROOT_KEYS = ("name", "plant", "design", "allow_unstable", "realize", "discretization",
-             "codegen", "verify", "target", "report", "conditions", "supervisor")
+             "codegen", "verify", "target", "report", "conditions", "supervisor", "requirements")
 
 
 def parse(src: Source) -> Config:
@@ -280,7 +284,8 @@ def parse(src: Source) -> Config:
                   realize=parse_realize(root.child("realize")),
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
-                  target=parse_target(root.child("target")), report=report, source=src)
+                  target=parse_target(root.child("target")), report=report, source=src,
+                  requirements=parse_requirements(root.child("requirements")))
 
 
 def parameter_names(plant: PlantSpec) -> tuple[str, ...]:

@@ -29,7 +29,7 @@ RESERVED_MODE_NAMES = ("cmd", "count", "mode", "status", "fault_count", "x", "ra
 MAX_MODES = 16
 MAX_TRANSITIONS = 64
 MAX_DWELL = 65535  # the dwell counters are uint16_t
-MODE_KEYS = ("name", "condition", "design")
+MODE_KEYS = ("name", "condition", "design", "requirements")
 TRANSITION_KEYS = ("from", "to", "guard", "dwell", "priority")
 SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission", "rate_limit")
 RATE_LIMIT_KEYS = ("steps", "rates")
@@ -260,7 +260,7 @@ class SupervisorSpec:
 
 
 SHARED_KEYS = ("allow_unstable", "realize", "discretization", "codegen", "verify", "target",
-               "report")
+               "report", "requirements")
 
 
 def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
@@ -326,9 +326,11 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
             raise mnode.error(f"needs a design: its own, or one under conditions.{cname}")
         data: dict[str, Any] = {k: src.data[k] for k in SHARED_KEYS if k in src.data}
         data.update(name=f"{name}_{mname}", plant=cnode.value["plant"], design=dval)
-        msrc = ModeSource(name=src.name, data=data, lines=src.lines,
-                          prefixes={"plant": f"{cnode.key}.plant", "design": dkey,
-                                    "name": f"{mnode.key}.name"})
+        prefixes = {"plant": f"{cnode.key}.plant", "design": dkey, "name": f"{mnode.key}.name"}
+        if "requirements" in mnode.value:  # the mode's own replace the shared ones
+            data["requirements"] = mnode.value["requirements"]
+            prefixes["requirements"] = f"{mnode.key}.requirements"
+        msrc = ModeSource(name=src.name, data=data, lines=src.lines, prefixes=prefixes)
         modes.append(ModeSpec(mname, cname, parse(msrc), f"supervisor.modes[{i}]"))
     names = tuple(m.name for m in modes)
     initial = sup.req("initial").string(names)

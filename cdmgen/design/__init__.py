@@ -9,15 +9,19 @@ controller, or the LQR comparison (:mod:`.lqr`). The result is a frozen :class:`
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from ..config.core import Config
 from ..errors import DesignError
 from ..plant.core import Plant, build
 from .loops import design_loops
 from .method import design_loop
+from .requirements import check, resolve
 from .types import Candidate, ControllerTF, Design, LoopAnalysis, analyze, instability_cause
+from .vehicle import continuous_loop, successive_closure, vehicle_margins
 
 __all__ = ["Candidate", "ControllerTF", "Design", "LoopAnalysis", "analyze", "design",
-           "design_loop", "instability_cause"]
+           "design_loop", "instability_cause", "with_margins"]
 
 
 def design(cfg: Config, plant: Plant | None = None) -> Design:
@@ -28,7 +32,8 @@ def design(cfg: Config, plant: Plant | None = None) -> Design:
     cfg : Config
         Validated configuration.
     plant : Plant, optional
-        A prebuilt plant (perturbation studies); built from the config otherwise.
+        A prebuilt plant (perturbation studies: then no margins of the finished vehicle);
+        built from the config otherwise.
 
     Returns
     -------
@@ -41,6 +46,7 @@ def design(cfg: Config, plant: Plant | None = None) -> Design:
     DesignError
         When the structure cannot meet the request; the key names the config entry.
     """
+    built = plant is None
     plant = plant if plant is not None else build(cfg.plant)
     d = design_loops(cfg, plant) if cfg.design.loops or cfg.design.subsystem is not None \
         else design_loop(cfg.name, cfg.design, plant)
@@ -48,4 +54,23 @@ def design(cfg: Config, plant: Plant | None = None) -> Design:
     bad = cfg.codegen.unknown_limit([ld.controller.command for ld in d.loops or (d,)])
     if bad:
         raise DesignError(*bad)
-    return d
+    if not built:
+        return d
+    return with_margins(cfg, d)
+
+
+def with_margins(cfg: Config, d: Design) -> Design:
+    """The design with its continuous margins (every loop closed) and requirements checked.
+
+    A design whose whole loop has no state space (an improper loop among several) keeps
+    ``margins`` None and says so in a warning.
+    """
+    try:
+        continuous_loop(d)
+    except ValueError as err:
+        return replace(d, warnings=(*d.warnings, f"margins of the finished vehicle not "
+                                    f"computed: {err}"))
+    m = vehicle_margins(cfg, d)
+    n_inputs = len(d.loops or (d,))
+    return replace(d, margins=m, requirements=check(resolve(cfg.requirements, n_inputs), m),
+                   successive=tuple(successive_closure(d)))

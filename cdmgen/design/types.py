@@ -26,6 +26,8 @@ from ..exact import Poly
 from ..plant.core import Plant
 from . import analysis, indices
 from .diophantine import Solution, Structure
+from .margins import VehicleMargins
+from .requirements import Outcome
 
 
 @dataclass(frozen=True)
@@ -348,6 +350,13 @@ class Design:
     subsystem : Design or None
         A loop designed on a subsystem (``subsystem:``): its design there, with the figures
         of that model; this design then holds the same controller checked on the whole plant.
+    margins : VehicleMargins or None
+        The continuous loop's margins with every loop closed, nominal and on the perturbation
+        corners (:mod:`.vehicle`); None for a loop of ``loops`` and in perturbation studies.
+    requirements : Outcome or None
+        The ``requirements`` checked on those margins.
+    successive : tuple of dict
+        Each loop's own figures (successive closure), for the JSON.
     """
 
     name: str
@@ -367,6 +376,9 @@ class Design:
     named_gains: tuple[tuple[str, float], ...] = ()
     loops: tuple[Design, ...] = ()
     subsystem: Design | None = None
+    margins: VehicleMargins | None = None
+    requirements: Outcome | None = None
+    successive: tuple[dict[str, Any], ...] = ()
 
     def reference_step(self) -> StepMetrics:
         """The unit step from this loop's reference to its tracked output (continuous)."""
@@ -445,10 +457,21 @@ class Design:
                 "phase_margins_deg": [_num(x) for x in a.phase.margins_deg],
                 "gain_margin_db": _num(a.gain.upper_margin_db),
             },
+            "margins_note": ("margins.break_point .. gain_margin_db are this loop's at its own "
+                             "break point (successive closure); margins.inputs, outputs and "
+                             "multiloop_* are the finished vehicle's, every loop closed")
+            if self.margins is not None else None,
             "dc_gain": _num(a.dc_gain),
             "gains": self.gains,
             "warnings": list(self.warnings),
         }
+        if self.margins is not None:
+            out["margins"].update(self.margins.to_json())
+            out["margins"]["successive_closure"] = list(self.successive)
+        else:
+            del out["margins_note"]
+        if self.requirements is not None:
+            out["requirements"] = self.requirements.to_json()
         if self.solution is not None:
             s = self.solution
             out["matching"] = {
