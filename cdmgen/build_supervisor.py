@@ -120,7 +120,9 @@ def _manifest(ir: SupervisorIR, modes: tuple[BuildResult, ...], files: dict[str,
             "state_labels": list(m.controller.state_labels),
             "sampled_data": {"stable": res.check.stable,
                              "spectral_radius": res.check.spectral_radius,
-                             "least_damping": res.check.least_damping},
+                             "least_damping": res.check.least_damping,
+                             "margins": res.margins.to_json() if res.margins else None},
+            "requirements": res.requirements.to_json() if res.requirements else None,
             "ir_sha256": m.controller.sha256,
         }
     man = {
@@ -141,6 +143,12 @@ def _manifest(ir: SupervisorIR, modes: tuple[BuildResult, ...], files: dict[str,
         "ir_sha256": ir.sha256,
         "cdmgen_version": __version__,
         "warnings": warnings,
+        "requirements": {
+            "met": all(res.requirements is None or res.requirements.met for res in modes),
+            "modes": {m.name: res.requirements is None or res.requirements.met
+                      for m, res in zip(ir.modes, modes, strict=True)},
+            "note": "each mode's own in mode_controllers.<mode>.requirements (its sampled-data "
+                    "loop, nominal and the perturbation corners)"},
         "design": {m.name: res.design.to_json() for m, res in zip(ir.modes, modes,
                                                                  strict=True)},
     }

@@ -105,9 +105,12 @@ def _print_supervisor_build(sb: SupervisorBuild, out: Path) -> None:
 
         lines.append(f"  {rate_limit_text(ir)}")
     for m in ir.modes:  # in full in manifest.json ("warnings"), as the modes' own builds print
-        n = sum(1 for w in sb.warnings if w.startswith(f"mode {m.name}: "))
-        if n:
-            lines.append(f"  mode {m.name}: {n} design warning(s), listed in manifest.json")
+        own = [w for w in sb.warnings if w.startswith(f"mode {m.name}: ")]
+        unmet = [w for w in own if w.startswith(f"mode {m.name}: requirement ")]
+        if len(own) > len(unmet):
+            lines.append(f"  mode {m.name}: {len(own) - len(unmet)} design warning(s), listed "
+                         "in manifest.json")
+        lines += [f"  warning: {w}" for w in unmet]  # one line per unmet requirement
     sys.stdout.write("\n".join(lines) + "\n")
 
 

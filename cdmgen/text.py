@@ -61,12 +61,23 @@ def design_summary(d: Design) -> str:
             else:
                 head = (f"loop {k} of {len(d.loops)}"
                         + (f" (designed with loop(s) {done} closed)" if k else ""))
-            blocks.append(f"# {head}\n" + _one_summary(ld))
-        return "\n".join(blocks)
-    return _one_summary(d)
+            blocks.append(f"# {head}\n" + _one_summary(ld, k, len(d.loops)))
+        return "\n".join(blocks) + _vehicle(d)
+    return _one_summary(d) + _vehicle(d)
 
 
-def _one_summary(d: Design) -> str:
+def _vehicle(d: Design) -> str:
+    """The finished vehicle's margins and the requirements not met (empty without them)."""
+    lines = []
+    if d.margins is not None:
+        lines.append(("# the finished vehicle (every loop closed)\n" if d.loops else "")
+                     + "\n".join(d.margins.lines()))
+    if d.requirements is not None:
+        lines += [f"  warning: {w}" for w in d.requirements.warnings()]
+    return "\n" + "\n".join(lines) if lines else ""
+
+
+def _one_summary(d: Design, k: int = 0, n: int = 1) -> str:
     a = d.analysis
     c = d.controller
     kind = {"cdm": "CDM design", "given": "given controller", "lqr": "LQR design"}[d.method]
@@ -116,7 +127,11 @@ def _one_summary(d: Design) -> str:
     g = a.gain
     lo_db = g.lower_margin_db
     hi_db = g.upper_margin_db
-    lines.append(f"  loop at {c.command}: stable for gains in ({fmt_num(g.low, 4)}, "
+    closed = "no loop" if k == 0 else "loop 0" if k == 1 else f"loops 0..{k - 1}"
+    at = (f"successive closure, loop {k} at its break {c.command} with {closed} closed"
+          + (" and the later loops open" if k + 1 < n else "") if n > 1
+          else f"loop at {c.command}")
+    lines.append(f"  {at}: stable for gains in ({fmt_num(g.low, 4)}, "
                  f"{fmt_num(g.high, 4)})  = ({fmt_num(lo_db, 3) if lo_db is not None else '-inf'}"
                  f" dB, {fmt_num(hi_db, 3) if hi_db is not None else '+inf'} dB)")
     ph = a.phase

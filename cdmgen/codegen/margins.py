@@ -3,7 +3,7 @@
 The loop of :func:`cdmgen.codegen.discretize.closed_loop_matrix` (the plant sampled by a zero
 -order hold, the discrete controller with the coefficients the target type rounds it to, the
 optional one-frame computation delay), written as a :class:`~cdmgen.design.vehicle.
-StateSpaceLoop` so that :mod:`cdmgen.design.margins` breaks it at each applied plant input
+StateSpaceLoop` so that :mod:`cdmgen.design.breaks` breaks it at each applied plant input
 and each measurement, frequencies up to pi/T:
 
 - no delay, no feedthrough: plant ``(Phi, Gamma, Cy, 0)``, controller ``(A, B_y, C, D_y)``;
@@ -20,7 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ..design.margins import Grid, MarginSet, VehicleMargins, margin_set
+from ..design.breaks import Grid, margin_set
+from ..design.margins import MarginSet, VehicleMargins
 from ..design.vehicle import StateSpaceLoop
 from .discretize import DiscreteController, zoh_plant
 

@@ -306,7 +306,7 @@ class Outcome:
             if r.by is not None:
                 verdict += (f" by {r.by:.3g}{UNITS[q.key]}" if r.met else
                             f", short by {-r.by:.3g}{UNITS[q.key]}")
-            if r.corner:
+            if r.corner and r.by is not None:
                 verdict += f" (at {r.corner})"
             lines.append(f"{indent}  {q.key:<17} {q.scope:<8} {r.where:<20} {q.text:<16} "
                          f"{r.figure_text:<18} {verdict}")

@@ -1,4 +1,4 @@
-"""The finished vehicle as a loop for :mod:`.margins`: every loop of a design closed at once.
+"""The finished vehicle as a loop for :mod:`.breaks`: every loop of a design closed at once.
 
 :class:`StateSpaceLoop` is a plant and a controller in state space, continuous or discrete
 (the sampled-data loop of :mod:`cdmgen.codegen.margins` is one too); :class:`PolyLoop` is a
@@ -22,8 +22,9 @@ from .. import exact
 from ..config.core import Config, PlantSpec
 from ..plant.core import Plant, build
 from ..plant.corners import corner_overrides
+from .breaks import Grid, LoopModel, margin_set
 from .loops import observer_form
-from .margins import Grid, LoopModel, MarginSet, VehicleMargins, db, margin_set
+from .margins import MarginSet, VehicleMargins, db
 from .types import Design
 
 Array = NDArray[np.float64]
@@ -382,9 +383,9 @@ def successive_closure(d: Design) -> list[dict[str, Any]]:
             "phase_deg": _f(a.phase.phase_margin_deg),
             "crossover_rad_s": _f(a.phase.crossover),
             "delay_s": _f(a.phase.delay_margin),
-            "note": (f"successive closure: loop {k} at its break with loops 0..{k - 1} closed "
-                     "and the later loops open" if k else
-                     "successive closure: loop 0 at its break with the later loops open"),
+            "note": (f"successive closure: loop {k} at its break with "
+                     + ("no loop" if k == 0 else "loop 0" if k == 1 else f"loops 0..{k - 1}")
+                     + " closed" + (" and the later loops open" if k + 1 < len(loops) else "")),
         })
     return out
 

@@ -21,6 +21,8 @@ from ..build import BuildResult, plant_indices
 from ..codegen.discretize import sampled_data_check
 from ..codegen.ir import ControllerIR
 from ..codegen.lower import rounded
+from ..design.margins import VehicleMargins
+from ..design.requirements import Outcome
 from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
@@ -114,6 +116,8 @@ class VerifyResult:
     jitter: tuple[JitterPoint, ...] = ()
     tracked_unit: str = ""   # unit of the tracked output (plant.units; '' when not given)
     coupled: CoupledCheck | None = None
+    margins: VehicleMargins | None = None      # the sampled-data loop's, with its corners
+    requirements: Outcome | None = None        # checked on them: an unmet one fails verify
 
     @property
     def ok(self) -> bool:
@@ -123,7 +127,8 @@ class VerifyResult:
                 and all(s.figures.get("commands_finite", 1.0) for s in self.scenarios)
                 and all(s.figures.get("reset_jump", 0.0) == 0.0
                         or not s.figures.get("reset_exact_possible", 1.0)
-                        for s in self.scenarios))
+                        for s in self.scenarios)
+                and (self.requirements is None or self.requirements.met))
 
     @property
     def passed(self) -> bool:
@@ -323,7 +328,8 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
         oracle = not_checked(res.controller.tracked, f"{type(err).__name__}: {err}")
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
-                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res))
+                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
+                        res.margins, res.requirements)
 
 
 def jitter_study(res: BuildResult, factors: tuple[float, ...] = JITTER_FACTORS
@@ -527,9 +533,15 @@ def format_report(vr: VerifyResult) -> str:
             for j in vr.jitter))
     if vr.coupled is not None:
         lines += format_coupled(vr.coupled)
+    if vr.margins is not None:
+        lines += vr.margins.lines()
+    if vr.requirements is not None:
+        lines += vr.requirements.table()
     for n in vr.notes:
         lines.append(f"  note: {n}")
     why = [f"{s.name}: {s.failure}" for s in vr.scenarios if s.failure]
+    if vr.requirements is not None:
+        why += vr.requirements.warnings()
     if vr.oracle.skipped:
         why.append("the python-control oracle could not run")
     for line in why:

@@ -31,6 +31,7 @@ from ..codegen.reference import exact_reset_exists
 from ..codegen.render import render
 from ..codegen.supervisor_ir import STATUS_INVALID_MODE
 from ..codegen.supervisor_ref import SupervisorReference, SupState
+from ..design.requirements import Outcome
 from ..errors import CheckFailed, ConfigError
 from .compile import CModule, load
 from .mission_plant import (
@@ -132,13 +133,15 @@ class MissionResult:
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
+    requirements: tuple[tuple[str, Outcome], ...] = ()   # per mode, its sampled-data loop's
 
     @property
     def passed(self) -> bool:
-        """True when every check passed."""
+        """True when every check passed (every mode's requirements met too)."""
         return (self.selftest == 0 and self.bit_exact and not self.failures
                 and all(s.bit_exact for s in self.mode_scenarios)
-                and bool(self.mode_scenarios))
+                and bool(self.mode_scenarios)
+                and all(o.met for _m, o in self.requirements))
 
     @property
     def ok(self) -> bool:
@@ -488,11 +491,14 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                   for t in ir.transitions)
     figs = _phase_figures(sb, run, family) if run.y else []
     failures = mission_failures(sb, run, figs)
+    reqs = tuple((m.name, res.requirements) for m, res in zip(ir.modes, sb.modes, strict=True)
+                 if res.requirements is not None)
+    failures += [w for name, o in reqs for w in o.warnings(f"mode {name}: ")]
     return MissionResult(ir.name, ir.dtype, where, selftest, run.steps, run.bit_exact,
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode), rate_limit=run.rate)
+                         tuple(per_mode), rate_limit=run.rate, requirements=reqs)
 
 
 __all__ = ["MissionResult", "Switch", "c_snapshot", "fly", "mission_failures", "ref_snapshot",

@@ -46,6 +46,9 @@ def format_mission(r: MissionResult) -> str:
     for ms in r.mode_scenarios:
         lines.append(f"  mode {ms.mode:<10} {ms.name:<26} {ms.steps:>6} steps  bit-exact "
                      f"{'yes' if ms.bit_exact else 'NO: ' + ms.first_mismatch}")
+    for mode, outcome in r.requirements:
+        lines += [f"  mode {mode}: {x.strip()}" if i == 0 else x
+                  for i, x in enumerate(outcome.table())]
     for note in r.notes:
         lines.append(f"  note: {note}")
     for fl in r.failures:
