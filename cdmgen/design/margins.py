@@ -111,7 +111,7 @@ class BreakMargins:
             "gain_db": [_num(lo), _num(hi)],
             "gain": [_num(self.low) if self.low > 0 else None, _num(self.high)],
             "phase_deg": _num(self.phase_deg),
-            "phase_crossover_rad_s": _num(self.phase_frequency),
+            "crossover_rad_s": _num(self.phase_frequency),
             "delay_s": _num(self.delay_s),
             "disk_alpha": _num(self.disk_alpha),
             "disk_gain_db": _num(disk_gain_db(self.disk_alpha)),

@@ -289,7 +289,7 @@ class Outcome:
             short = f", short by {-r.by:.3g}{UNITS[q.key]}" if r.by is not None else ""
             out.append(f"{prefix}requirement {q.key} not met at {r.where}: "
                        f"{WHAT[q.key]} {r.figure_text}, required {q.text}{short} "
-                       f"({self.loop} loop, {at}; {q.source})")
+                       f"({self.loop.split(' (')[0]} loop, {at}; {q.source})")
         return out
 
     def table(self, indent: str = "  ") -> list[str]:
