@@ -266,7 +266,7 @@ def _brackets(sd: CArray, side: int, x: Array) -> list[_Bracket]:
 
 
 def _zoom_peaks(model: LoopModel, w: Array, mags: Array, side: int,
-                rounds: int = 2) -> list[tuple[float, float]]:
+                rounds: int = 3) -> list[tuple[float, float]]:
     """The peak of ``|S_ii - 1/2|`` of every channel near its grid maximum (all at once).
 
     Parameters
