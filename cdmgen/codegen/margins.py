@@ -24,11 +24,13 @@ from ..design.breaks import Grid, margin_set
 from ..design.margins import MarginSet, VehicleMargins
 from ..design.vehicle import StateSpaceLoop
 from .discretize import DiscreteController, zoh_plant
+from .lower import rounded
+from .result import BuildResult, plant_indices
 
 Array = NDArray[np.float64]
 PlantMatrices = tuple[Array, Array, Array, Array]
 
-__all__ = ["loop_text", "sampled_loop", "sampled_margins"]
+__all__ = ["build_loop", "loop_text", "sampled_loop", "sampled_margins", "zoh"]
 
 
 MODAL_CONDITION = 1e6   # eigenvector matrices worse conditioned than this: expm instead
@@ -147,3 +149,23 @@ def sampled_margins(nominal: PlantMatrices, corners: Sequence[tuple[str, PlantMa
         lp = sampled_loop(pm, u_index, y_index, ctl, nr, delay, inputs, outputs, exact=False)
         sets.append((label, margin_set(lp, lower_bound=False, outputs=False, grid=grid)))
     return VehicleMargins(loop, nom, tuple(sets), parameters)
+
+
+def build_loop(res: BuildResult) -> StateSpaceLoop:
+    """The sampled-data loop of a build (its plant, its controller as the target rounds it).
+
+    Parameters
+    ----------
+    res : BuildResult
+        The build.
+
+    Returns
+    -------
+    StateSpaceLoop
+        The loop :func:`sampled_margins` breaks for the nominal plant.
+    """
+    u_idx, y_idx = plant_indices(res.design, res.controller)
+    return sampled_loop(res.design.plant.matrices(), u_idx, y_idx,
+                        rounded(res.discrete, res.ir.dtype), len(res.controller.ref),
+                        res.config.discretization.computation_delay,
+                        tuple(c.command for c in res.controller.commands), res.controller.meas)

@@ -539,4 +539,29 @@ def margin_set(model: LoopModel, lower_bound: bool = True, outputs: bool = True,
                      disks[1] if outputs else zero)
 
 
-__all__ = ["Grid", "LoopModel", "eigen_interval", "frequency_grid", "margin_set"]
+def disk_curves(model: LoopModel, w: Array) -> tuple[Array, Array]:
+    """Disk margins frequency by frequency (for a figure): loop at a time and multi-loop.
+
+    Parameters
+    ----------
+    model : LoopModel
+        The loop (stable).
+    w : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``1 / |S_ii - 1/2|`` per input (N, inputs) and ``1 / mu_upper(S - I/2)`` (N,), the
+        D-scaling refined at every frequency; the margins are their minima over w.
+    """
+    s_in, _s_out = _sensitivities(model, w, False)
+    n = s_in.shape[1]
+    m = s_in - 0.5 * np.eye(n)
+    per = 1.0 / np.abs(np.diagonal(m, axis1=1, axis2=2))
+    mu = mu_upper(m, iterations=REFINE_STEPS).upper
+    return np.asarray(per, dtype=float), np.asarray(1.0 / mu, dtype=float)
+
+
+__all__ = ["Grid", "LoopModel", "disk_curves", "eigen_interval", "frequency_grid",
+           "margin_set"]

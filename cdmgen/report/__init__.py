@@ -32,6 +32,7 @@ from ..verify import JitterPoint
 from . import figures as figs
 from .compare import Described, pitch_rate_claims, rank
 from .faults import Faults, faults
+from .margins import margins_section
 from .page import Section, Table, db, num, render_html, render_markdown
 from .perturb import Study, plan
 from .progress import Progress
@@ -559,6 +560,10 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
         "Least damping, gammas and tau of the continuous closed loop; stable loop-gain "
         "interval and phase margin with the loop broken at the plant input." + loops_text,),
         (_metrics_table(rep, wcet),)))
+    msec, mfigs = margins_section(rep.variants)   # the margins: self-contained, at one place
+    for fname, fig in mfigs.items():
+        rep.files[fname], rep.plotted[fname] = figs.save(fig)
+    sections.append(msec)
     sections.append(Section("Closed-loop polynomials (computed)",
                             code=("\n".join(_polynomials(rep)),)))
     cd_figs = []
