@@ -175,6 +175,23 @@ class Design:
         """Findings that did not stop the design."""
         return self.record.warnings
 
+    @property
+    def margins(self) -> Any:
+        """The continuous loop's margins with every loop closed, nominal and on the corners.
+
+        A :class:`cdmgen.design.margins.VehicleMargins` (``to_json()`` is ``design --json``'s
+        ``margins``), or None when they could not be computed (a warning says why).
+        """
+        return self.record.margins
+
+    @property
+    def requirements(self) -> Any:
+        """The ``requirements`` checked on :attr:`margins` (``met``, ``results``, ``table()``).
+
+        A :class:`cdmgen.design.requirements.Outcome`; None in a perturbation study.
+        """
+        return self.record.requirements
+
     @cached_property
     def loops(self) -> tuple[Design, ...]:
         """One :class:`Design` per loop of ``design.loops`` (empty for a single loop).

@@ -11,6 +11,8 @@ import json
 from dataclasses import replace
 from fractions import Fraction
 
+import numpy as np
+
 from . import __version__
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
@@ -23,7 +25,7 @@ from .codegen.sizing import sized_to
 from .config.core import Config
 from .design import Design, design, instability_cause
 from .design.margins import VehicleMargins
-from .design.requirements import Outcome, check, resolve
+from .design.requirements import Outcome, check, not_checked, resolve
 from .design.vehicle import corner_plants, perturbation_amounts
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
@@ -65,7 +67,7 @@ def _banner(d: Design, cc: ContinuousController, dc: DiscreteController,
 
 def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
               chk: SampledDataCheck, ir: ControllerIR, files: dict[str, str],
-              warnings: list[str], margins: VehicleMargins, req: Outcome) -> str:
+              warnings: list[str], margins: VehicleMargins | None, req: Outcome) -> str:
     r = rounded(dc, ir.dtype)
     limits = {c.name: ([c.low, c.high] if c.high is not None else None) for c in ir.commands}
     man = {
@@ -95,7 +97,7 @@ def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteCont
             "continuous_least_damping": chk.continuous_least_damping,
             "damping_lost": chk.damping_lost, "computation_delay": chk.delay,
             "poles_z": [[z.real, z.imag] for z in chk.poles_z],
-            "margins": margins.to_json(),
+            "margins": margins.to_json() if margins is not None else None,
         },
         "requirements": req.to_json(),
         "realization_notes": list(cc.notes),
@@ -200,8 +202,16 @@ def build(cfg: Config) -> BuildResult:
     if loss > 0.1:
         warnings.append(f"sampling loses {loss:.3f} of damping ({chk.continuous_least_damping:.3f}"
                         f" -> {chk.least_damping:.3f}); consider a shorter sample time")
-    margins = vehicle_margins(cfg, d, cc, dc, cfg.codegen.dtype, disc.computation_delay)
-    req = check(resolve(cfg.requirements, len(cc.commands)), margins)
+    reqs = resolve(cfg.requirements, len(cc.commands))
+    margins: VehicleMargins | None
+    try:
+        margins = vehicle_margins(cfg, d, cc, dc, cfg.codegen.dtype, disc.computation_delay)
+        req = check(reqs, margins)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        margins = None
+        why = f"margins of the sampled-data loop not computed: {err}"
+        warnings.append(why)
+        req = not_checked(reqs, "sampled-data", why)
     warnings += req.warnings()
     ir = lower(cfg, dc, cc.ref, cc.meas, tuple(c.command for c in cc.commands),
                cc.loop.tau, _banner(d, cc, dc, chk), note)

@@ -230,3 +230,27 @@ def test_the_margins_json_shape() -> None:
     _shape(sm, ["d_lat", "d_ped"], ["v", "phi", "r"])
     assert sm["loop"].startswith("sampled-data (ZOH plant at T = 0.01 s")
     assert man["design"]["margins"] == m
+
+
+def test_margins_that_cannot_be_computed_fail_every_requirement(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No margins, no pass: every requirement in force counts as unmet, and a warning says why."""
+    import importlib
+
+    import numpy as np
+
+    from cdmgen import api
+
+    design_stage = importlib.import_module("cdmgen.design")   # the package, not api.design
+
+    def broken(*_a: object, **_k: object) -> None:
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(design_stage, "vehicle_margins", broken)
+    cfg = loads_config(LON + "requirements: {phase_margin_deg: 30}\n")
+    d = api.design(cfg)
+    assert d.margins is None
+    assert any("margins of the finished vehicle not computed: Singular matrix" in w
+               for w in d.warnings)
+    assert d.requirements is not None and not d.requirements.met
+    assert len(d.requirements.results) == 2        # nominal and corners, both unmet

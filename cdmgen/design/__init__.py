@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from ..config.core import Config
 from ..errors import DesignError
 from ..plant.core import Plant, build
 from .loops import design_loops
 from .method import design_loop
-from .requirements import check, resolve
+from .requirements import check, not_checked, resolve
 from .types import Candidate, ControllerTF, Design, LoopAnalysis, analyze, instability_cause
 from .vehicle import continuous_loop, successive_closure, vehicle_margins
 
@@ -62,15 +64,17 @@ def design(cfg: Config, plant: Plant | None = None) -> Design:
 def with_margins(cfg: Config, d: Design) -> Design:
     """The design with its continuous margins (every loop closed) and requirements checked.
 
-    A design whose whole loop has no state space (an improper loop among several) keeps
-    ``margins`` None and says so in a warning.
+    A design whose margins cannot be computed (an improper loop among several has no state
+    space; a singular loop) keeps ``margins`` None, says so in a warning, and every
+    requirement in force counts as not met.
     """
+    reqs = resolve(cfg.requirements, len(d.loops or (d,)))
     try:
         continuous_loop(d)
-    except ValueError as err:
-        return replace(d, warnings=(*d.warnings, f"margins of the finished vehicle not "
-                                    f"computed: {err}"))
-    m = vehicle_margins(cfg, d)
-    n_inputs = len(d.loops or (d,))
-    return replace(d, margins=m, requirements=check(resolve(cfg.requirements, n_inputs), m),
+        m = vehicle_margins(cfg, d)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        why = f"margins of the finished vehicle not computed: {err}"
+        return replace(d, warnings=(*d.warnings, why),
+                       requirements=not_checked(reqs, "continuous", why))
+    return replace(d, margins=m, requirements=check(reqs, m),
                    successive=tuple(successive_closure(d)))

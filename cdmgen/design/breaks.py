@@ -108,7 +108,7 @@ class LoopModel(Protocol):
 
 
 def _clusters(s: CArray, lo: float, hi: float) -> list[Array]:
-    """25 points across each pole of damping below 0.5 (within +/- 5 zeta of it)."""
+    """24 points across each pole of damping below 0.5 (within +/- 5 zeta of it)."""
     parts = []
     for z in s:
         mag = abs(z)
@@ -118,7 +118,8 @@ def _clusters(s: CArray, lo: float, hi: float) -> list[Array]:
         if zeta >= 0.5:
             continue
         width = 5.0 * max(abs(zeta), 2e-4)
-        pts = mag * np.exp(np.linspace(-width, width, 25))
+        # an even count: never the pole's own frequency (a pole on the axis is a singularity)
+        pts = mag * np.exp(np.linspace(-width, width, 24))
         parts.append(pts[(pts >= lo) & (pts <= hi)])
     return parts
 
@@ -128,7 +129,7 @@ def frequency_grid(poles: CArray, sample_time: float | None,
     """The evaluation frequencies [rad/s], increasing, with a near-DC and an end point.
 
     A log grid over two decades beyond the poles' range (discrete: up to pi/T exactly),
-    plus a dense cluster of 25 points across each pole of damping below 0.5 (within
+    plus a dense cluster of 24 points across each pole of damping below 0.5 (within
     +/- 5 zeta of its natural frequency), so that no resonance falls between two points.
     """
     s = s_frequencies(poles, sample_time)

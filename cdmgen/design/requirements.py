@@ -21,7 +21,8 @@ from typing import Any
 from ..config.requirements import KEYS, RequirementsSpec, Value
 from .margins import BreakMargins, MarginSet, VehicleMargins
 
-__all__ = ["MIL_F_9490D", "Outcome", "Requirement", "Result", "check", "resolve"]
+__all__ = ["MIL_F_9490D", "Outcome", "Requirement", "Result", "check", "not_checked",
+           "resolve"]
 
 MIL_F_9490D = "MIL-F-9490D default"
 UNITS = {"least_damping": "", "gain_margin_db": " dB", "phase_margin_deg": " deg",
@@ -242,6 +243,12 @@ def check(reqs: tuple[Requirement, ...], margins: VehicleMargins) -> Outcome:
             assert worst is not None
             rows.append(worst)
     return Outcome(margins.loop, reqs, tuple(rows), len(margins.corners))
+
+
+def not_checked(reqs: tuple[Requirement, ...], loop: str, why: str) -> Outcome:
+    """Every requirement unmet because the margins could not be computed (``why``)."""
+    return Outcome(loop, reqs, tuple(Result(r, f"nowhere: {why}", None, False, None)
+                                     for r in reqs))
 
 
 def _rank(r: Result) -> float:
