@@ -254,3 +254,17 @@ def test_margins_that_cannot_be_computed_fail_every_requirement(
                for w in d.warnings)
     assert d.requirements is not None and not d.requirements.met
     assert len(d.requirements.results) == 2        # nominal and corners, both unmet
+
+
+def test_a_corner_requirement_without_corners_is_not_met() -> None:
+    """The DC motor has no plant parameters: a stated corner requirement cannot be checked."""
+    from cdmgen import api
+
+    text = (CASES / "dc_motor.yaml").read_text()
+    d = api.design(loads_config(text + "requirements: {corners: {phase_margin_deg: 30}}\n"))
+    assert d.margins.corners == ()
+    [row] = d.requirements.results
+    assert not row.met and row.where.startswith("no corners")
+    # a nominal requirement alone is checked on the nominal loop only
+    d = api.design(loads_config(text + "requirements: {phase_margin_deg: 30}\n"))
+    assert [(r.requirement.scope, r.met) for r in d.requirements.results] == [("nominal", True)]

@@ -10,6 +10,9 @@ Defaults (where the ``requirements`` section does not give a key):
 
 Keys under ``corners:`` apply on every corner; a key the corners do not give takes the
 nominal value. A requirement on the corners is checked on the worst corner for each figure.
+Without corners (no perturbation moves a parameter of the plant) a requirement stated under
+``corners:`` is not met (it cannot be checked); one that only inherits a default or the
+nominal value is left out.
 """
 
 from __future__ import annotations
@@ -231,6 +234,10 @@ def check(reqs: tuple[Requirement, ...], margins: VehicleMargins) -> Outcome:
                 rows.append(Result(r, where, f, ok, by))
             continue
         if not margins.corners:
+            if r.source == "config":   # stated for the corners, and there are none
+                rows.append(Result(r, "no corners (verify.coupled_perturbations and "
+                                      "verify.perturbations move no parameter)", None, False,
+                                   None))
             continue
         for i, (where, _b) in enumerate(_places(r, margins.nominal)):
             worst: Result | None = None
