@@ -77,4 +77,4 @@ def with_margins(cfg: Config, d: Design) -> Design:
         return replace(d, warnings=(*d.warnings, why),
                        requirements=not_checked(reqs, "continuous", why))
     return replace(d, margins=m, requirements=check(reqs, m),
-                   successive=tuple(successive_closure(d)))
+                   successive=tuple(successive_closure(d)) if d.loops else ())

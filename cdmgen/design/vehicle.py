@@ -370,7 +370,11 @@ def vehicle_margins(cfg: Config, d: Design) -> VehicleMargins:
 
 
 def successive_closure(d: Design) -> list[dict[str, Any]]:
-    """Each loop's own figures (successive closure), labelled as what they are."""
+    """Each loop's own figures of a ``design.loops`` design (successive closure), labelled.
+
+    Loop k's are at its break with loops 0..k-1 closed and the later loops open (the design's
+    exact figures); only the last loop's are the finished vehicle's.
+    """
     loops = d.loops or (d,)
     cmds = [ld.controller.command for ld in loops]
     out = []
