@@ -84,7 +84,7 @@ requirements:
   # INTERIM: this design does not meet MIL-F-9490D (+/-6 dB, 45 deg); issue 17's re-design
   # replaces this block. What it keeps today, the sampled-data loop at 100 Hz (the continuous
   # loop is within 0.3 dB and 0.5 deg of it), nominal / worst of the 64 corners: d_lon
-  # -5.8 .. +1.5 dB / -3.5 .. +1.5 dB and 9.5 / 8.8 deg; d_lat -10.5 .. +3.9 dB / -6.9 .. +3.9
-  # dB and 21.5 / 20.2 deg (cdmgen verify prints them all). This block holds it there.
+  # -5.8 .. +1.5 dB / -3.5 .. +1.4 dB and 9.6 / 8.9 deg; d_lat -10.4 .. +3.9 dB / -6.9 .. +3.9
+  # dB and 22.1 / 20.8 deg (cdmgen verify prints them all). This block holds it there.
   gain_margin_db: [-3, 1.3]
   phase_margin_deg: 8
