@@ -179,7 +179,7 @@ class Design:
     def margins(self) -> Any:
         """The continuous loop's margins with every loop closed, nominal and on the corners.
 
-        A :class:`cdmgen.design.margins.VehicleMargins` (``to_json()`` is ``design --json``'s
+        A ``cdmgen.design.margins.VehicleMargins`` (``to_json()`` is ``design --json``'s
         ``margins``), or None when they could not be computed (a warning says why).
         """
         return self.record.margins
@@ -188,7 +188,7 @@ class Design:
     def requirements(self) -> Any:
         """The ``requirements`` checked on :attr:`margins` (``met``, ``results``, ``table()``).
 
-        A :class:`cdmgen.design.requirements.Outcome`; None in a perturbation study.
+        A ``cdmgen.design.requirements.Outcome``; None in a perturbation study.
         """
         return self.record.requirements
 
