@@ -25,7 +25,7 @@ from .config.core import Config
 from .design import Design, design, instability_cause
 from .design.margins import VehicleMargins
 from .design.requirements import Outcome, check, not_checked, resolve
-from .design.vehicle import corner_plants, perturbation_amounts
+from .design.vehicle import corner_plants, corners_skipped, perturbation_amounts
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
 from .version import __version__
@@ -145,7 +145,8 @@ def vehicle_margins(cfg: Config, d: Design, cc: ContinuousController,
     corners = [(label, pl.matrices()) for label, pl in corner_plants(cfg, d.plant)]
     return sampled_margins(d.plant.matrices(), corners, u_idx, y_idx, rdc, len(cc.ref), delay,
                            tuple(c.command for c in cc.commands), cc.meas,
-                           loop_text(rdc, dtype, delay), perturbation_amounts(cfg, d.plant))
+                           loop_text(rdc, dtype, delay), perturbation_amounts(cfg, d.plant),
+                           corners_skipped(cfg, d.plant))
 
 
 def build(cfg: Config) -> BuildResult:
@@ -207,6 +208,9 @@ def build(cfg: Config) -> BuildResult:
     try:
         margins = vehicle_margins(cfg, d, cc, dc, cfg.codegen.dtype, disc.computation_delay)
         req = check(reqs, margins)
+        if margins.skipped:
+            warnings.append("margins of the sampled-data loop over the perturbation corners "
+                            f"not computed: {margins.skipped}")
     except (ValueError, np.linalg.LinAlgError) as err:
         margins = None
         why = f"margins of the sampled-data loop not computed: {err}"

@@ -268,3 +268,20 @@ def test_a_corner_requirement_without_corners_is_not_met() -> None:
     # a nominal requirement alone is checked on the nominal loop only
     d = api.design(loads_config(text + "requirements: {phase_margin_deg: 30}\n"))
     assert [(r.requirement.scope, r.met) for r in d.requirements.results] == [("nominal", True)]
+
+
+def test_too_many_corners_are_not_computed_and_fail_their_requirements() -> None:
+    """11 perturbed parameters (2048 corners): skipped loudly, not checked, not met."""
+    from cdmgen import api
+
+    pert = "{Xu: 0.1, Xa: 0.1, Mu: 0.1, Ma: 0.1, Za: 0.1, Zw: 0.1, Alon: 0.1, Clon: 0.1, " \
+           "tau_f: 0.1, tau_s: 0.1, Ac: 0.1}"
+    text = LON.replace("verify:\n", f"verify:\n  coupled_perturbations: {pert}\n", 1)
+    assert pert in text
+    d = api.design(loads_config(text + "requirements: {phase_margin_deg: 30, corners: "
+                                       "{phase_margin_deg: 20}}\n"))
+    assert d.margins.corners == () and "2^11 corners" in d.margins.skipped
+    assert any("margins over the perturbation corners not computed" in w for w in d.warnings)
+    rows = {r.requirement.scope: r for r in d.requirements.results}
+    assert rows["nominal"].met and not rows["corners"].met
+    assert d.to_json()["margins"]["corners"]["skipped"] == d.margins.skipped

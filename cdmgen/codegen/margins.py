@@ -117,8 +117,8 @@ def loop_text(ctl: DiscreteController, dtype: str, delay: bool) -> str:
 def sampled_margins(nominal: PlantMatrices, corners: Sequence[tuple[str, PlantMatrices]],
                     u_index: list[int], y_index: list[int], ctl: DiscreteController, nr: int,
                     delay: bool, inputs: tuple[str, ...], outputs: tuple[str, ...],
-                    loop: str, parameters: tuple[tuple[str, float], ...] = ()
-                    ) -> VehicleMargins:
+                    loop: str, parameters: tuple[tuple[str, float], ...] = (),
+                    skipped: str = "") -> VehicleMargins:
     """The sampled-data loop's margins on the nominal plant and on every corner.
 
     Parameters
@@ -133,6 +133,8 @@ def sampled_margins(nominal: PlantMatrices, corners: Sequence[tuple[str, PlantMa
         The loop's description (:func:`loop_text`).
     parameters : tuple of (str, float)
         The perturbations of the corners.
+    skipped : str
+        Why the corners are not computed (:func:`cdmgen.design.vehicle.corners_skipped`).
 
     Returns
     -------
@@ -148,7 +150,7 @@ def sampled_margins(nominal: PlantMatrices, corners: Sequence[tuple[str, PlantMa
     for label, pm in corners:
         lp = sampled_loop(pm, u_index, y_index, ctl, nr, delay, inputs, outputs, exact=False)
         sets.append((label, margin_set(lp, lower_bound=False, outputs=False, grid=grid)))
-    return VehicleMargins(loop, nom, tuple(sets), parameters)
+    return VehicleMargins(loop, nom, tuple(sets), parameters, skipped)
 
 
 def build_loop(res: BuildResult) -> StateSpaceLoop:

@@ -76,5 +76,7 @@ def with_margins(cfg: Config, d: Design) -> Design:
         why = f"margins of the finished vehicle not computed: {err}"
         return replace(d, warnings=(*d.warnings, why),
                        requirements=not_checked(reqs, "continuous", why))
-    return replace(d, margins=m, requirements=check(reqs, m),
+    skipped = (f"margins over the perturbation corners not computed: {m.skipped}",) \
+        if m.skipped else ()
+    return replace(d, margins=m, requirements=check(reqs, m), warnings=(*d.warnings, *skipped),
                    successive=tuple(successive_closure(d)) if d.loops else ())

@@ -487,6 +487,17 @@ def _zero_break(name: str) -> BreakMargins:
 
 def margin_set(model: LoopModel, lower_bound: bool = True, outputs: bool = True,
                grid: Grid | None = None) -> MarginSet:
+    """Every margin of a loop (see :func:`_margin_set`), floating-point warnings silenced.
+
+    A frequency response that is not finite somewhere (a pole on the axis at a grid
+    frequency, an overflow) is an error (ValueError), not a figure.
+    """
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return _margin_set(model, lower_bound, outputs, grid)
+
+
+def _margin_set(model: LoopModel, lower_bound: bool = True, outputs: bool = True,
+                grid: Grid | None = None) -> MarginSet:
     """Every margin of a loop: loop at a time at each input and output, and multi-loop.
 
     Parameters
@@ -520,6 +531,8 @@ def margin_set(model: LoopModel, lower_bound: bool = True, outputs: bool = True,
         w = frequency_grid(np.concatenate([model.poles(), ev]), model.sample_time)
     x = np.log(w)
     s_in, s_out = _sensitivities(model, w, outputs)
+    if not (np.all(np.isfinite(s_in)) and np.all(np.isfinite(s_out))):
+        raise ValueError("the loop's frequency response is not finite at some frequency")
     sides = [(0, s_in, model.inputs)] + ([(1, s_out, model.outputs)] if outputs else [])
     diags = [np.diagonal(sm, axis1=1, axis2=2) for _side, sm, _n in sides]
     brs = [b for (side, _sm, _n), dg in zip(sides, diags, strict=True)
@@ -556,7 +569,8 @@ def disk_curves(model: LoopModel, w: Array) -> tuple[Array, Array]:
         ``1 / |S_ii - 1/2|`` per input (N, inputs) and ``1 / mu_upper(S - I/2)`` (N,), the
         D-scaling refined at every frequency; the margins are their minima over w.
     """
-    s_in, _s_out = _sensitivities(model, w, False)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        s_in, _s_out = _sensitivities(model, w, False)
     n = s_in.shape[1]
     m = s_in - 0.5 * np.eye(n)
     per = 1.0 / np.abs(np.diagonal(m, axis1=1, axis2=2))

@@ -247,12 +247,15 @@ class VehicleMargins:
         On each corner, labelled (``Xu+30% Xa-30% ...``).
     parameters : tuple of (str, float)
         The perturbed parameters and their relative amounts.
+    skipped : str
+        Why the corners were not computed ('' when they were, or there are none).
     """
 
     loop: str
     nominal: MarginSet
     corners: tuple[tuple[str, MarginSet], ...] = ()
     parameters: tuple[tuple[str, float], ...] = ()
+    skipped: str = ""
 
     def worst(self) -> dict[str, Any]:
         """The worst figure of every break over the corners, with the corner giving it."""
@@ -269,6 +272,8 @@ class VehicleMargins:
         out["corners"]["parameters"] = {n: a for n, a in self.parameters}
         out["corners"]["note"] = ("the worst over the corners of the input breaks and of the "
                                   "multi-loop input disk margin, each with its corner")
+        if self.skipped:
+            out["corners"]["skipped"] = self.skipped
         return out
 
     def lines(self, indent: str = "  ") -> list[str]:

@@ -233,6 +233,10 @@ def check(reqs: tuple[Requirement, ...], margins: VehicleMargins) -> Outcome:
                 f, ok, by = _one(r, where, b, margins.nominal)
                 rows.append(Result(r, where, f, ok, by))
             continue
+        if margins.skipped:            # too many corners to compute: not checked, not met
+            rows.append(Result(r, f"corners not computed: {margins.skipped}", None, False,
+                               None))
+            continue
         if not margins.corners:
             if r.source == "config":   # stated for the corners, and there are none
                 rows.append(Result(r, "no corners (verify.coupled_perturbations and "

@@ -306,6 +306,23 @@ def feedback_matrices(d: Design, meas: tuple[str, ...]) -> StateSpace:
     return am, bm, cm, dm
 
 
+MAX_CORNERS = 1024   # 10 perturbed parameters; beyond, the corners' margins are skipped
+
+
+def corners_skipped(cfg: Config, nominal: Plant) -> str:
+    """Why the perturbation corners are not checked ('' when they are).
+
+    2^n corners of n perturbed parameters: beyond :data:`MAX_CORNERS` the margins over them
+    would cost minutes, so they are left out and the requirements on them are not met.
+    """
+    n = len(perturbation_amounts(cfg, nominal))
+    if 2 ** n > MAX_CORNERS:
+        return (f"{n} perturbed parameters give 2^{n} corners, more than {MAX_CORNERS}: the "
+                "margins over the corners are not computed (perturb fewer parameters in "
+                "verify.coupled_perturbations)")
+    return ""
+
+
 def corner_plants(cfg: Config, nominal: Plant) -> list[tuple[str, Plant]]:
     """The plants of the verify perturbation corners (``coupled_perturbations`` first).
 
@@ -319,9 +336,12 @@ def corner_plants(cfg: Config, nominal: Plant) -> list[tuple[str, Plant]]:
     Returns
     -------
     list of (str, Plant)
-        Label and plant per corner; empty without perturbations. Memoised on the plant
-        section and the perturbations (design and build ask for the same corners).
+        Label and plant per corner; empty without perturbations or with too many
+        (:func:`corners_skipped`). Memoised on the plant section and the perturbations
+        (design and build ask for the same corners).
     """
+    if corners_skipped(cfg, nominal):
+        return []
     v = cfg.verify
     pert = v.coupled_perturbations if v.coupled_perturbations is not None else v.perturbations
     return list(_corners(cfg.plant, tuple(pert), tuple(sorted(nominal.parameters.items()))))
@@ -366,7 +386,7 @@ def vehicle_margins(cfg: Config, d: Design) -> VehicleMargins:
         corners.append((label, margin_set(continuous_loop(d, pl, fb), lower_bound=False,
                                           outputs=False, grid=grid)))
     return VehicleMargins("continuous", nominal, tuple(corners),
-                          perturbation_amounts(cfg, d.plant))
+                          perturbation_amounts(cfg, d.plant), corners_skipped(cfg, d.plant))
 
 
 def successive_closure(d: Design) -> list[dict[str, Any]]:
@@ -398,6 +418,7 @@ def _f(x: float | None) -> float | None:
     return float(f"{x:.6g}") if x is not None and math.isfinite(x) else None
 
 
-__all__ = ["PolyLoop", "StateSpaceLoop", "continuous_loop", "corner_plants",
+__all__ = ["MAX_CORNERS", "PolyLoop", "StateSpaceLoop", "continuous_loop", "corner_plants",
+           "corners_skipped",
            "feedback_matrices", "measured", "perturbation_amounts", "successive_closure",
            "vehicle_margins"]
