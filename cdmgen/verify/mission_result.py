@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -92,6 +93,7 @@ class MissionResult:
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
+    environment: dict[str, Any] | None = None
     requirements: tuple[tuple[str, Outcome], ...] = ()   # per mode, its sampled-data loop's
 
     @property
@@ -110,6 +112,54 @@ class MissionResult:
     def text(self) -> str:
         """The report ``cdmgen verify`` prints."""
         return format_mission(self)
+
+    def to_json(self) -> dict[str, Any]:
+        """``cdmgen verify --json`` of a supervisor: ``passed``, ``selftest``, ``mission``.
+
+        ``mission`` holds what the mission flight measures today: ``plant``, ``steps``,
+        ``bit_exact``, ``transitions`` (taken, with step, time, modes, guard and jump),
+        ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
+        ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
+        ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
+        mission flight and the mode scenarios); ``requirements`` is each mode's outcome.
+        """
+        env = self.environment or {}
+
+        def fin(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        phi = [p.phi_max for p in self.phases if np.isfinite(p.phi_max)]
+        theta = [p.theta_max for p in self.phases if np.isfinite(p.theta_max)]
+        return {
+            "passed": self.passed, "name": self.name, "dtype": self.dtype,
+            "source": self.source,
+            "selftest": {"code": self.selftest, "passed": self.selftest == 0},
+            "scenarios": [{"name": f"{m.mode}: {m.name}", "steps": m.steps,
+                           "bit_exact": m.bit_exact, "first_mismatch": m.first_mismatch,
+                           "figures": {}} for m in self.mode_scenarios],
+            "mission": {
+                "plant": self.plant, "steps": self.steps, "bit_exact": self.bit_exact,
+                "first_mismatch": self.first_mismatch,
+                "transitions": [{"step": w.step, "time": w.time, "from": w.src, "to": w.dst,
+                                 "guard": w.guard, "jump": w.jump} for w in self.switches],
+                "transition_counts": dict(zip(self.transitions, self.taken, strict=False)),
+                "heading_change_deg": None,
+                "max_abs": {"phi": max(phi) if phi else None,
+                            "theta": max(theta) if theta else None},
+                "phases": [{"name": p.name, "start": p.start, "end": p.end,
+                            "speed_error_max": fin(p.speed_error_max),
+                            "speed_error_end": fin(p.speed_error_end),
+                            "theta_max": fin(p.theta_max), "phi_max": fin(p.phi_max),
+                            "peak_command": fin(p.peak_command), "modes": p.modes}
+                           for p in self.phases],
+                "failures": list(self.failures),
+                "actuators": env.get("actuators"), "sensors": env.get("sensors"),
+                "turbulence": env.get("turbulence"),
+                "environment_in": ["mission flight", "mode scenarios"] if env else [],
+            },
+            "requirements": {m: o.to_json() for m, o in self.requirements},
+            "notes": list(self.notes),
+        }
 
 
 def format_mission(r: MissionResult) -> str:
