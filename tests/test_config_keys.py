@@ -86,6 +86,18 @@ design:
 plant: {builtin: r50, trim: {u0: 10, v0: 1, w0: 0.5}}
 design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2}
 """,
+    "requirements": """
+plant: {builtin: r50}
+design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2}
+requirements:
+  least_damping: 0.4
+  gain_margin_db: [-4.5, 6]
+  phase_margin_deg: 45
+  disk_margin: 0.5
+  delay_margin_s: 0.02
+  corners: {least_damping: 0.3, gain_margin_db: 4.5, phase_margin_deg: 35, disk_margin: 0.4,
+            delay_margin_s: 0.01}
+""",
 }
 
 

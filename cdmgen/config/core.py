@@ -38,6 +38,7 @@ from .expr import (
     read_units,
 )
 from .keys import allowed
+from .requirements import RequirementsSpec, parse_requirements
 from .schema import Node, check_c_identifier
 from .supervisor import SupervisorSpec, parse_supervisor
 from .yamlsrc import Source, load, loads
@@ -200,6 +201,8 @@ class Config:
     supervisor : SupervisorSpec or None
         A supervisor config's modes and transitions (``conditions`` and ``supervisor``);
         then ``plant`` and ``design`` are those of the initial mode.
+    requirements : RequirementsSpec
+        The margins and damping the finished vehicle must keep (``requirements``).
     """
 
     name: str
@@ -215,6 +218,7 @@ class Config:
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
     supervisor: SupervisorSpec[Config] | None = None
+    requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -277,7 +281,8 @@ def parse(src: Source) -> Config:
                   realize=parse_realize(root.child("realize")),
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
-                  target=parse_target(root.child("target")), report=report, source=src)
+                  target=parse_target(root.child("target")), report=report, source=src,
+                  requirements=parse_requirements(root.child("requirements")))
 
 
 def parameter_names(plant: PlantSpec) -> tuple[str, ...]:
