@@ -12,7 +12,8 @@ The public API is what this package names (python-control style)::
     b.write("out/")
     r = cdmgen.verify(b); r.passed
 
-:func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report` and the
+:func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report`,
+:func:`tune` and the
 :class:`Design` and :class:`Build` they return; :class:`ConfigError` (bad input) and
 :class:`CheckFailed` (a check failed). Nothing else is promised. The command line
 (``cdmgen --help``) is a thin layer over the same functions; README.md documents both.
@@ -23,10 +24,10 @@ __version__ = "0.1.0"
 import sys
 import types
 
-from .api import Build, Design, build, design, pil, report, verify, wcet
+from .api import Build, Design, build, design, pil, report, tune, verify, wcet
 from .errors import CdmgenError, CheckFailed, ConfigError
 
-_API = frozenset({"build", "design", "pil", "report", "verify", "wcet"})
+_API = frozenset({"build", "design", "pil", "report", "tune", "verify", "wcet"})
 
 
 class _Package(types.ModuleType):
@@ -46,4 +47,4 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 __all__ = ["Build", "CdmgenError", "CheckFailed", "ConfigError", "Design", "__version__",
-           "build", "design", "pil", "report", "verify", "wcet"]
+           "build", "design", "pil", "report", "tune", "verify", "wcet"]

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     from .pil import PilResult
     from .report import Report
     from .report.mission import MissionReport
+    from .tune.run import TuneResult
     from .verify import VerifyResult
     from .verify.mission import MissionResult
     from .wcet.result import WcetResult
@@ -509,3 +510,64 @@ def report(config: Any, *, monte_carlo: int | None = None, wcet: str | None = No
                            faults_for=faults, compare=compare)
     except DesignError as err:
         raise cfg.locate(err) from None
+
+
+def tune(config: Any, *, seed: int = 1, max_evals: int | None = None, workers: int = 2,
+         progress: bool = False) -> TuneResult:
+    """Tune a configuration's CDM loops to its requirements (``cdmgen tune``).
+
+    Parameters
+    ----------
+    config : Config, str, Path, dict, Design or Build
+        The configuration (a path or a Config keeps its text, comments included; a dict is
+        written out as YAML first).
+    seed : int
+        The search's seed: the same seed and budget give the same tuned text.
+    max_evals : int, optional
+        The budget, in candidate evaluations (default
+        :data:`cdmgen.tune.run.DEFAULT_EVALS`).
+    workers : int
+        Processes that evaluate candidates (the answer does not depend on it).
+    progress : bool
+        Draw a progress bar on stderr (when it is a terminal).
+
+    Returns
+    -------
+    TuneResult
+        ``text`` (the tuned configuration), ``before`` and ``after`` (every requirement with
+        its figure), ``met`` (every requirement met), ``changes``, ``table()``.
+    """
+    from .config.core import loads_config
+    from .tune.run import DEFAULT_EVALS
+    from .tune.run import tune as run_tune
+
+    if isinstance(config, str | Path):
+        cfg = load_config_file(config)
+    elif isinstance(config, Config) and config.source.text:
+        cfg = config
+    else:
+        base = _config(config, "config")
+        cfg = base if base.source.text else loads_config(_yaml(base.source.data),
+                                                         base.source.name)
+    bar = None
+    if progress:
+        from .report.progress import Progress
+
+        total = max_evals if max_evals is not None else DEFAULT_EVALS
+        bar = Progress(total, "tune")
+    try:
+        return run_tune(cfg, seed=seed,
+                        max_evals=max_evals if max_evals is not None else DEFAULT_EVALS,
+                        workers=workers,
+                        progress=None if bar is None else
+                        (lambda done, _total: bar.advance(done - bar.done)))
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def load_config_file(path: str | Path) -> Config:
+    """A configuration read from a file (its text kept)."""
+    from .config.core import load_config
+
+    return load_config(path)

@@ -257,6 +257,47 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    """``cdmgen tune CONFIG -o OUT.yaml [--seed N] [--max-evals N] [--json] [--no-progress]``.
+
+    Exit 0 when the tuned configuration meets every requirement, 1 when the best found
+    misses one (OUT.yaml is written anyway), 2 on bad input.
+    """
+    from .codegen.writer import atomic_write_with
+    from .tune.run import DEFAULT_EVALS
+
+    if args.max_evals is not None and not 1 <= args.max_evals <= 10_000_000:
+        raise ConfigError(f"--max-evals: must be between 1 and 10000000 ({args.max_evals} "
+                          "given)", source="cdmgen tune")
+    cfg = _load(args.config, None)
+    out = Path(args.out)
+    if out.is_dir():
+        raise ConfigError(f"-o {out}: is a directory (name the tuned YAML file)",
+                          source="cdmgen tune")
+    if not out.parent.is_dir():
+        raise ConfigError(f"-o {out}: no directory {out.parent}", source="cdmgen tune")
+    budget = args.max_evals if args.max_evals is not None else DEFAULT_EVALS
+    res = api.tune(cfg, seed=args.seed, max_evals=budget,
+                   progress=not args.no_progress and not args.json)
+    def write(tmp: Path) -> None:
+        tmp.write_text(res.text, encoding="utf-8")
+
+    atomic_write_with(out, write)
+    if args.json:
+        sys.stdout.write(json.dumps({**res.to_json(), "output": str(out)}, indent=2,
+                                    sort_keys=True, allow_nan=False) + "\n")
+    else:
+        verdict = ("every requirement met" if res.met else
+                   "MISSED: " + "; ".join(f"{r.key} ({r.scope}, {r.where})"
+                                          for r in res.misses))
+        lines = [f"{cfg.name}: tuned with seed {res.seed}, {res.evaluations} evaluations; "
+                 f"wrote {out}", res.table(), f"  {verdict}; worst margin ratio (achieved / "
+                 f"required) {res.worst_ratio:.3f}"]
+        lines += [f"  changed {c}" for c in res.changes] or ["  no value changed"]
+        sys.stdout.write("\n".join(lines) + "\n")
+    return 0 if res.met else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the documentation and tests)."""
     p = _Parser(prog="cdmgen", description="Coefficient Diagram Method controller design and "
@@ -313,6 +354,18 @@ def build_parser() -> argparse.ArgumentParser:
                     help="do not pin QEMU and the host loop to one CPU")
     pl.add_argument("--dtype", choices=("float32", "float64"), help="override codegen.dtype")
     pl.set_defaults(func=cmd_pil)
+    tu = sub.add_parser("tune", help="choose each loop's gammas, tau (and, where the config's "
+                        "tune section allows, degrees and pinned values) to meet the "
+                        "requirements; write the tuned config")
+    tu.add_argument("config", metavar="CONFIG")
+    tu.add_argument("-o", "--out", metavar="OUT.yaml", required=True,
+                    help="the tuned configuration (the same file with the tuned values)")
+    tu.add_argument("--seed", type=int, default=1, help="the search's seed (default 1)")
+    tu.add_argument("--max-evals", type=int, metavar="N",
+                    help="budget in candidate evaluations (default 1500)")
+    tu.add_argument("--json", action="store_true", help="print the result as JSON")
+    tu.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tu.set_defaults(func=cmd_tune)
     r = sub.add_parser("report", help="HTML report: responses, metrics, variants and "
                        "robustness of a design and its report.compare list")
     r.add_argument("config", metavar="CONFIG", nargs="?",

@@ -38,6 +38,7 @@ from .expr import (
     read_units,
 )
 from .schema import Node, check_c_identifier
+from .tune import TuneSpec, parse_tune
 from .yamlsrc import Source, load, loads
 
 if TYPE_CHECKING:
@@ -201,6 +202,8 @@ class Config:
     supervisor : SupervisorSpec or None
         A supervisor config's modes and transitions (``conditions`` and ``supervisor``);
         then ``plant`` and ``design`` are those of the initial mode.
+    tune : TuneSpec or None
+        The bounds ``cdmgen tune`` works within (:mod:`cdmgen.config.tune`).
     """
 
     name: str
@@ -216,6 +219,7 @@ class Config:
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
     supervisor: SupervisorSpec | None = None
+    tune: TuneSpec | None = None
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -223,7 +227,7 @@ class Config:
 
 
 ROOT_KEYS = ("name", "plant", "design", "allow_unstable", "realize", "discretization",
-             "codegen", "verify", "target", "report", "conditions", "supervisor")
+             "codegen", "verify", "target", "report", "conditions", "supervisor", "tune")
 
 
 def parse(src: Source) -> Config:
@@ -263,6 +267,10 @@ def parse(src: Source) -> Config:
         if not root.has("supervisor"):
             raise root.req("conditions").error("flight conditions need a 'supervisor' "
                                                "section that binds them to modes")
+        if root.has("tune"):
+            raise root.req("tune").error("cdmgen tune takes a single-controller config (tune "
+                                         "each condition's own config, then copy its loops "
+                                         "into the conditions)")
         sup = parse_supervisor(src, root, name)
         first = sup.modes[sup.mode_index(sup.initial)].config
         return replace(first, name=name, supervisor=sup, source=src)
@@ -280,7 +288,8 @@ def parse(src: Source) -> Config:
                   realize=parse_realize(root.child("realize")),
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
-                  target=parse_target(root.child("target")), report=report, source=src)
+                  target=parse_target(root.child("target")), report=report, source=src,
+                  tune=parse_tune(root.child("tune")))
 
 
 def parameter_names(plant: PlantSpec) -> tuple[str, ...]:

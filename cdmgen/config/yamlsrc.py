@@ -47,11 +47,14 @@ class Source:
         The document as dicts, lists, str, int, float, bool and None.
     lines : dict
         Line (1-based) of each key path string; the root is ``""``.
+    text : str
+        The document's text as read (empty when built from data).
     """
 
     name: str
     data: Any
     lines: dict[str, int] = field(default_factory=dict)
+    text: str = field(default="", repr=False)
 
     def line_of(self, key: str) -> int | None:
         """Line of a key path, or of its nearest ancestor that has one."""
@@ -145,6 +148,8 @@ _Loader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
     list("-+.0123456789"))
 
+Loader = _Loader  # the loader cdmgen reads configurations with (``cdmgen tune`` edits them)
+
 
 def loads(text: str, name: str = "<config>") -> Source:
     """Parse YAML text into a :class:`Source`.
@@ -185,7 +190,7 @@ def loads(text: str, name: str = "<config>") -> Source:
         raise ConfigError("the document is empty", line=1, source=name)
     builder = _Builder(name)
     data = builder.build(node, (), 0)
-    return Source(name=name, data=data, lines=builder.lines)
+    return Source(name=name, data=data, lines=builder.lines, text=text)
 
 
 def load(path: str | Path, name: str | None = None) -> Source:

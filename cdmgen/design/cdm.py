@@ -229,6 +229,16 @@ def design_cdm(name: str, spec: DesignSpec, plant: Plant) -> Design:
                   candidates, tau_poly, tuple(loop_warnings(an, warnings)))
 
 
+def fixed_modes_removed(ap: Poly, bp: Sequence[Poly], inp: str, outs: Sequence[str]
+                        ) -> tuple[Poly, tuple[Poly, ...]]:
+    """The polynomials the CDM matching works on: Ap and Bp with the fixed modes divided out.
+
+    The public face of the first step of :func:`design_cdm` (``cdmgen tune`` matches on the
+    same polynomials). Raises DesignError for an unstable fixed mode.
+    """
+    return _remove_fixed_modes(ap, bp, inp, outs, [])
+
+
 def _remove_fixed_modes(ap: Poly, bp: Sequence[Poly], inp: str, outs: Sequence[str],
                         warnings: list[str]) -> tuple[Poly, tuple[Poly, ...]]:
     """Divide out the modes no controller of this input and these outputs can move.

@@ -1,0 +1,347 @@
+"""``cdmgen tune``: the CDM knobs of every loop chosen to meet the requirements.
+
+Nominal and at every perturbation corner.
+
+The pipeline: the configuration as it stands is designed exactly and its figures measured
+(the *before* column); the knob space is searched with the float evaluator
+(:mod:`cdmgen.tune.search`, :mod:`cdmgen.tune.fast`); the best points are designed again
+exactly (:mod:`cdmgen.design`), built as ``cdmgen build`` builds them (the controller the
+target runs, its coefficients rounded to the target type) and measured on a fine grid (the
+*after* column): the first that confirms is the answer, written into the user's text
+(:mod:`cdmgen.tune.edit`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..build import BuildResult
+from ..build import build as build_config
+from ..codegen.lower import rounded
+from ..config.core import Config, loads_config
+from ..design import design
+from ..errors import CdmgenError, CheckFailed, ConfigError, DesignError
+from ..plant.core import build as build_plant
+from .edit import Edit, apply, flow
+from .fast import Figures, evaluate
+from .objective import Objective
+from .problem import Problem
+from .score import Requirements, Row, default_requirements, rank
+from .search import Pool, search
+from .space import LoopPoint, Space
+
+DEFAULT_EVALS = 1500     # the default budget: evaluations, never a time
+DEFAULT_SEED = 1
+CONFIRM_FREQ = 1000      # grid of the confirmation
+CONFIRM_TRIES = 3        # best points designed exactly before giving up on a confirmation
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What ``cdmgen tune`` found.
+
+    Attributes
+    ----------
+    text : str
+        The tuned configuration (the user's text with the tuned values).
+    before : list of Row or None
+        Every requirement with the configuration's own figures (None: it does not design).
+    after : list of Row
+        The same for the tuned configuration (exact design, built as the target runs it).
+    met : bool
+        Every requirement is met by the tuned configuration.
+    changes : list of str
+        The values changed, one line each (``design.loops[0].tau: 7 -> 9.2``).
+    evaluations : int
+        Candidates evaluated in the search.
+    seed, budget : int
+        The search's seed and budget.
+    worst_ratio : float
+        The tuned design's worst margin ratio (achieved / required, the smallest over the
+        margin requirements; the figure the tuner maximises once every requirement is met).
+    """
+
+    text: str
+    before: list[Row] | None
+    after: list[Row]
+    met: bool
+    changes: list[str]
+    evaluations: int
+    seed: int
+    budget: int
+    worst_ratio: float
+
+    @property
+    def misses(self) -> list[Row]:
+        """The requirements the tuned configuration does not meet."""
+        return [r for r in self.after if not r.met]
+
+    def table(self) -> str:
+        """The before/after table of every requirement."""
+        return format_table(self.before, self.after)
+
+    def to_json(self) -> dict[str, Any]:
+        """The result as plain JSON types (``cdmgen tune --json``)."""
+        def row(r: Row) -> dict[str, Any]:
+            return {"requirement": r.key, "scope": r.scope, "required": r.required,
+                    "achieved": _finite(r.achieved), "met": r.met, "where": r.where}
+
+        return {"met": self.met, "misses": [f"{r.key} ({r.scope})" for r in self.misses],
+                "before": None if self.before is None else [row(r) for r in self.before],
+                "after": [row(r) for r in self.after], "changes": self.changes,
+                "evaluations": self.evaluations, "seed": self.seed, "budget": self.budget,
+                "worst_margin_ratio": _finite(self.worst_ratio)}
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+UNITS = {"least_damping": "", "gain_margin_db": " dB", "phase_margin_deg": " deg",
+         "delay_margin_s": " s", "disk_margin": ""}
+
+
+def _fig(r: Row | None) -> str:
+    if r is None:
+        return "-"
+    v = r.achieved
+    txt = "unbounded" if v == math.inf else f"{v:.3g}{UNITS[r.key]}"
+    return f"{txt} {'met' if r.met else 'MISSED'}"
+
+
+def format_table(before: list[Row] | None, after: list[Row]) -> str:
+    """The before/after table (one line per requirement)."""
+    head = ("requirement", "scope", "required", "before", "after", "where (after)")
+    lines = []
+    for i, r in enumerate(after):
+        b = before[i] if before is not None and i < len(before) else None
+        lines.append((r.key, r.scope, f">= {r.required:g}{UNITS[r.key]}",
+                      _fig(b) if before is not None else "does not design", _fig(r), r.where))
+    widths = [max(len(x[i]) for x in [head, *lines]) for i in range(len(head))]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip()]
+    out += ["  ".join(c.ljust(w) for c, w in zip(x, widths, strict=True)).rstrip()
+            for x in lines]
+    return "\n".join(out)
+
+
+def requirements_of(cfg: Config, n_inputs: int) -> Requirements:
+    """The requirements a configuration states (its ``requirements:`` section).
+
+    Without one, the default: MIL-F-9490D's +/-6 dB and 45 deg for several inputs.
+    """
+    return default_requirements(n_inputs)
+
+
+def _guide(req: Requirements) -> Requirements:
+    """The yardstick that ranks designs meeting ``req``.
+
+    ``req`` itself when it asks for a margin, else MIL-F-9490D's figures (only to rank;
+    nothing is required of them).
+    """
+    if any(k != "least_damping" for k, _v in (*req.nominal.items(), *req.corners.items())):
+        return req
+    mil = default_requirements(2)
+    return mil
+
+
+def build_figures(res: BuildResult, problem: Problem, fine: Problem) -> Figures:
+    """The figures of a build: the controller the target runs on the fine-grid plants."""
+    dc = rounded(res.discrete, res.ir.dtype)
+    nr = len(res.controller.ref)
+    meas = list(res.controller.meas)
+    cols = [meas.index(m) for m in problem.meas]
+    ctl = (dc.a, dc.b[:, nr:][:, cols], dc.c, dc.d[:, nr:][:, cols])
+    return evaluate(fine.plants, ctl, multiloop=tuple(range(len(fine.plants.labels))))
+
+
+def _exact(cfg: Config) -> BuildResult | None:
+    """The configuration designed exactly and built in memory (None: it does not)."""
+    try:
+        return build_config(cfg)
+    except (DesignError, CheckFailed):
+        return None
+
+
+def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVALS,
+         workers: int = 2, progress: Callable[[int, int], None] | None = None) -> TuneResult:
+    """Tune a configuration's CDM loops to its requirements.
+
+    Parameters
+    ----------
+    cfg : Config
+        A single-controller configuration (its text is kept in ``cfg.source``).
+    seed : int
+        The search's seed.
+    max_evals : int
+        The budget: candidates evaluated in floating point.
+    workers : int
+        Processes that evaluate candidates (the answer does not depend on it).
+    progress : callable, optional
+        Called with ``(done, total)`` evaluations.
+
+    Returns
+    -------
+    TuneResult
+        The tuned text, the before/after figures and whether every requirement is met.
+
+    Raises
+    ------
+    ConfigError
+        Bad input (a supervisor config, bounds naming no loop, nothing to tune).
+    """
+    if cfg.supervisor is not None:
+        raise ConfigError("cdmgen tune takes a single-controller config (tune each "
+                          "condition's config, then copy its loops into the conditions)",
+                          source=cfg.source.name)
+    if max_evals < 1:
+        raise ConfigError(f"--max-evals must be at least 1 ({max_evals} given)",
+                          source="cdmgen tune")
+    text = _text(cfg)
+    plant = build_plant(cfg.plant)
+    base_res = _exact(cfg)
+    baseline = base_res.design if base_res is not None else _design_or_none(cfg, plant)
+    try:
+        problem = Problem(cfg, plant, baseline, n_freq=240)
+        fine = Problem(cfg, plant, baseline, n_freq=CONFIRM_FREQ)
+    except DesignError as err:
+        raise cfg.locate(err) from None
+    space = problem.space
+    if not any(ls.tuned for ls in space.loops):
+        raise ConfigError("nothing to tune: no loop is a CDM design with gammas and tau "
+                          "(or every one is held)", source=cfg.source.name)
+    req = requirements_of(cfg, len(space.loops))
+    guide = _guide(req)
+    obj = Objective(problem, req, guide)
+    conf = Objective(fine, req, guide)
+    before = conf.rows(build_figures(base_res, problem, fine)) if base_res is not None \
+        else None
+    x0, s0 = space.encode(space.start())
+    done = 0
+
+    def advance(n: int) -> None:
+        nonlocal done
+        done += n
+        if progress is not None:
+            progress(done, max_evals)
+
+    pool = Pool(obj, workers)
+    try:
+        found = search(x0, space.structures, s0, pool, max_evals, seed, keep=CONFIRM_TRIES,
+                       advance=advance)
+    finally:
+        pool.close()
+    best: tuple[tuple[bool, float], tuple[LoopPoint, ...], list[Row]] | None = None
+    for key0, x, s in found.ranked:
+        if best is not None and not key0[0]:
+            break  # the search's best missed a requirement: no other point will do better
+        point = space.decode(x, s)
+        res = _exact(space.apply(point))
+        if res is None:
+            continue
+        rs = conf.rows(build_figures(res, problem, fine))
+        k = rank(rs)
+        if guide is not req and k[0]:
+            k = (True, rank(conf.rows(build_figures(res, problem, fine), guide))[1])
+        if best is None or (k[0], k[1]) > (best[0][0], best[0][1]):
+            best = (k, point, rs)
+        if k[0]:
+            break
+    if best is None:
+        if before is None:
+            raise CdmgenError("no candidate the search found designs exactly, and the "
+                              "configuration does not design as it stands")
+        best = (rank(before), space.start(), before)
+    if before is not None and (rank(before)[0], rank(before)[1]) > (best[0][0], best[0][1]):
+        best = (rank(before), space.start(), before)   # never worse than what was given
+    key, point, after = best
+    edits, changes = _edits(space, point)
+    out_text = apply(text, edits)
+    loads_config(out_text, cfg.source.name)  # the tuned file parses (a defect otherwise)
+    return TuneResult(text=out_text, before=before, after=after, met=key[0], changes=changes,
+                      evaluations=found.evaluations, seed=seed, budget=max_evals,
+                      worst_ratio=key[1])
+
+
+def _design_or_none(cfg: Config, plant: Any) -> Any:
+    try:
+        return design(cfg, plant)
+    except DesignError:
+        return None
+
+
+def _text(cfg: Config) -> str:
+    """The configuration's text, as read."""
+    if not cfg.source.text:
+        raise ConfigError("cdmgen tune needs the configuration's text (load it from a file "
+                          "or from text)", source=cfg.source.name)
+    return cfg.source.text
+
+
+def _edits(space: Space, point: tuple[LoopPoint, ...]) -> tuple[list[Edit], list[str]]:
+    """The text edits and a line per changed value."""
+    edits: list[Edit] = []
+    changes: list[str] = []
+    for ls, lp in zip(space.loops, point, strict=True):
+        if not ls.tuned:
+            continue
+        base: tuple[str | int, ...] = ("design", "loops", ls.index) if space.many \
+            else ("design",)
+        st = ls.start
+        key = ls.prefix
+
+        def put(sub: tuple[str, ...], old: object, new: object,
+                base: tuple[str | int, ...] = base, key: str = key) -> None:
+            if flow(old) == flow(new):
+                return
+            edits.append(Edit((*base, *sub), flow(new)))
+            changes.append(f"{key}.{'.'.join(sub)}: {flow(old)} -> {flow(new)}")
+
+        if lp.degrees != st.degrees:
+            ctl_node = ls.spec.controller
+            if ls.spec.controller is not None and _has(space.cfg, (*base, "controller")):
+                put(("controller", "ac_degree"), st.degrees.nc, lp.degrees.nc)
+                put(("controller", "bc_degree"), list(st.degrees.mc), list(lp.degrees.mc))
+            else:
+                del ctl_node
+                edits.append(Edit((*base, "controller"),
+                                  flow({"ac_degree": lp.degrees.nc,
+                                        "bc_degree": list(lp.degrees.mc)})))
+                changes.append(f"{key}.controller: ac_degree {lp.degrees.nc}, bc_degree "
+                               f"{flow(list(lp.degrees.mc))}")
+        put(("gammas",), list(st.gammas), list(lp.gammas))
+        put(("tau",), st.tau if ls.spec.tau != "auto" else "auto", lp.tau)
+        if dict(st.fixed) != dict(lp.fixed):
+            put(("fixed",), dict(st.fixed), dict(lp.fixed))
+    return edits, changes
+
+
+def _has(cfg: Config, path: tuple[str | int, ...]) -> bool:
+    node: Any = cfg.source.data
+    for p in path:
+        if isinstance(p, int):
+            if not isinstance(node, list) or p >= len(node):
+                return False
+        elif not isinstance(node, dict) or p not in node:
+            return False
+        node = node[p]
+    return True
+
+
+def figures_of(res: BuildResult) -> dict[str, Any]:
+    """The tuner's figures of a build (nominal and corners), as plain numbers.
+
+    For the tests and the benchmark.
+    """
+    cfg = res.config
+    plant = build_plant(cfg.plant)
+    pr = Problem(cfg, plant, res.design, n_freq=CONFIRM_FREQ)
+    f = build_figures(res, pr, pr)
+    return {"damping": f.damping.tolist(), "gain_lo_db": f.gain_lo_db.tolist(),
+            "gain_hi_db": f.gain_hi_db.tolist(), "phase_deg": f.phase_deg.tolist(),
+            "multiloop": f.multiloop.tolist(), "labels": list(pr.plants.labels),
+            "inputs": list(pr.commands), "stable": bool(np.all(f.stable))}
