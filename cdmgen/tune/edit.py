@@ -71,6 +71,17 @@ def _child(node: yaml.Node, part: str | int) -> tuple[yaml.Node | None, yaml.Nod
     return None, None
 
 
+def _end(text: str, node: yaml.Node) -> int:
+    """Where a value's own text ends.
+
+    A block collection's end mark is past the line break and the next line's indentation.
+    """
+    i = node.end_mark.index
+    while i > node.start_mark.index and text[i - 1] in " \t\r\n":
+        i -= 1
+    return i
+
+
 def apply(text: str, edits: Sequence[Edit]) -> str:
     """The text with every edit written in.
 
@@ -89,7 +100,7 @@ def apply(text: str, edits: Sequence[Edit]) -> str:
     """
     root = yaml.compose(text, Loader=Loader)
     assert root is not None
-    spans: list[tuple[int, int, str]] = []
+    spans: list[tuple[int, int, int, str]] = []
     for e in edits:
         node: yaml.Node = root
         for part in e.path[:-1]:
@@ -99,27 +110,24 @@ def apply(text: str, edits: Sequence[Edit]) -> str:
             node = nxt
         _k, val = _child(node, e.path[-1])
         if val is not None:
-            spans.append((val.start_mark.index, val.end_mark.index, e.text))
+            spans.append((val.start_mark.index, _end(text, val), 0, e.text))
             continue
         assert isinstance(node, yaml.MappingNode)
         key = str(e.path[-1])
         if node.flow_style:
             end = node.end_mark.index - 1  # the closing brace
             sep = ", " if node.value else ""
-            spans.append((end, end, f"{sep}{key}: {e.text}"))
+            spans.append((end, end, -len(e.path), f"{sep}{key}: {e.text}"))
         else:
             last_k, last_v = node.value[-1]
             col = last_k.start_mark.column
-            pos = last_v.end_mark.index
-            # after the end of the last value's line (keep its comment); a block value's
-            # end mark is already at the start of the next line
-            if pos > 0 and text[pos - 1] == "\n":
-                eol = pos - 1
-            else:
-                eol = text.find("\n", pos)
-                eol = len(text) if eol < 0 else eol
-            spans.append((eol, eol, "\n" + " " * col + f"{key}: {e.text}"))
+            # after the end of the last value's line (keep its comment)
+            eol = text.find("\n", _end(text, last_v))
+            eol = len(text) if eol < 0 else eol
+            spans.append((eol, eol, -len(e.path), "\n" + " " * col + f"{key}: {e.text}"))
     out = text
-    for start, end, new in sorted(spans, key=lambda s: (s[0], s[1]), reverse=True):
+    # from the end backwards; insertions at one place: the shallower first (it ends last)
+    for start, end, _depth, new in sorted(spans, key=lambda s: (s[0], s[1], s[2]),
+                                          reverse=True):
         out = out[:start] + new + out[end:]
     return out

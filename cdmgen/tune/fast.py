@@ -415,6 +415,8 @@ class Figures:
         Per plant and input: balanced disk margin alpha of that loop.
     multiloop : ndarray
         Per plant: the multi-loop input disk margin (mu upper bound with D-scaling).
+    radius : ndarray
+        Per plant: the spectral radius of the sampled loop.
     """
 
     stable: NDArray[np.bool_]
@@ -425,6 +427,7 @@ class Figures:
     delay_s: Array
     disk: Array
     multiloop: Array
+    radius: Array
 
 
 def inv_small(m: CArray) -> CArray:
@@ -790,7 +793,8 @@ def evaluate(sp: SampledPlants, ctl: tuple[Array, Array, Array, Array],
     if extra_poles:
         zl = np.concatenate([zl, np.broadcast_to(np.asarray(extra_poles, complex),
                                                  (npl, len(extra_poles)))], axis=1)
-    stable = np.max(np.abs(zl), axis=1) < 1.0
+    radius = np.max(np.abs(zl), axis=1)
+    stable = radius < 1.0
     damp = least_damping(zl, sp.t)
     z = np.exp(1j * sp.w * sp.t)
     nk = ak.shape[0]
@@ -828,7 +832,7 @@ def evaluate(sp: SampledPlants, ctl: tuple[Array, Array, Array, Array],
     disk = np.where(bad[:, None], zero, disk)
     multi = np.where(bad, 0.0, multi)
     return Figures(stable=stable, damping=damp, gain_lo_db=lo, gain_hi_db=hi, phase_deg=ph,
-                   delay_s=dl, disk=disk, multiloop=multi)
+                   delay_s=dl, disk=disk, multiloop=multi, radius=radius)
 
 
 def discrete_poles(poles: Sequence[complex], t: float) -> list[complex]:

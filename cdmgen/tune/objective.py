@@ -57,6 +57,9 @@ class Objective:
         """The ranking key of a point's figures."""
         if fig is None:
             return FAILED
+        if not np.all(fig.stable):
+            # below every stable design, and the less unstable the better
+            return False, float(f"{-float(np.max(fig.radius)):.12g}")
         met, value = rank(self.rows(fig))
         if self.guide is not self.req and met:
             _m, value = rank(self.rows(fig, self.guide))

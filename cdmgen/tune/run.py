@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -89,7 +89,8 @@ class TuneResult:
         """The result as plain JSON types (``cdmgen tune --json``)."""
         def row(r: Row) -> dict[str, Any]:
             return {"requirement": r.key, "scope": r.scope, "required": r.required,
-                    "achieved": _finite(r.achieved), "met": r.met, "where": r.where}
+                    "achieved": _finite(r.achieved), "met": r.met, "where": r.where,
+                    "stable": r.stable}
 
         return {"met": self.met, "misses": [f"{r.key} ({r.scope})" for r in self.misses],
                 "before": None if self.before is None else [row(r) for r in self.before],
@@ -110,6 +111,8 @@ def _fig(r: Row | None) -> str:
     if r is None:
         return "-"
     v = r.achieved
+    if not r.stable:
+        return "UNSTABLE"
     txt = "unbounded" if v == math.inf else f"{v:.3g}{UNITS[r.key]}"
     return f"{txt} {'met' if r.met else 'MISSED'}"
 
@@ -160,9 +163,12 @@ def build_figures(res: BuildResult, problem: Problem, fine: Problem) -> Figures:
 
 
 def _exact(cfg: Config) -> BuildResult | None:
-    """The configuration designed exactly and built in memory (None: it does not)."""
+    """The configuration designed exactly and built in memory (None: it does not).
+
+    An unstable design is built too (``allow_unstable``): its figures say what it misses.
+    """
     try:
-        return build_config(cfg)
+        return build_config(replace(cfg, allow_unstable=True))
     except (DesignError, CheckFailed):
         return None
 

@@ -83,6 +83,8 @@ class Row:
         downward limit in dB).
     where : str
         The input break (and the corner) that gives it.
+    stable : bool
+        Every plant of the scope is stable (else the margins are 0: there are none).
     """
 
     key: str
@@ -90,6 +92,7 @@ class Row:
     required: float
     achieved: float
     where: str
+    stable: bool = True
 
     @property
     def ratio(self) -> float:
@@ -144,6 +147,7 @@ def rows(fig: Figures, req: Requirements, plants: tuple[str, ...], inputs: tuple
         scopes.append(("corners", slice(1, None), req.corners))
     for scope, sl, lim in scopes:
         names = list(plants[sl])
+        ok = bool(np.all(fig.stable[sl]))
         for key, need in lim.items():
             if key == "least_damping":
                 val, where = _worst(fig.damping[sl], names)
@@ -156,7 +160,11 @@ def rows(fig: Figures, req: Requirements, plants: tuple[str, ...], inputs: tuple
                 val, where = _worst(arr.reshape(-1), labels)
             if scope == "nominal":
                 where = where.replace(", nominal", "").replace("nominal", "")
-            out.append(Row(key, scope, need, val, where or "-"))
+            if not ok:
+                bad = [n for n, s in zip(names, fig.stable[sl], strict=True) if not s]
+                where = f"UNSTABLE: {bad[0]}" + (f" and {len(bad) - 1} more" if len(bad) > 1
+                                                 else "")
+            out.append(Row(key, scope, need, val, where or "-", ok))
     return out
 
 

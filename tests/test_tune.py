@@ -1,0 +1,304 @@
+"""``cdmgen tune``: what it claims, checked without its own evaluator; determinism; bad input.
+
+The independent check reads the plant from the YAML file with this file's own evaluation of
+its entries, samples it with scipy's matrix exponential (ZOH), closes it with the discrete
+controller exactly as ``manifest.json`` gives it, and finds each input's stable gain interval
+and phase margin by bisection on the eigenvalues of the closed loop with a real gain (or a
+unit complex factor) on that input alone: no frequency response, no cdmgen model or loop
+code.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+import yaml
+
+import cdmgen
+from cdmgen.config.core import load_config, loads_config
+from cdmgen.tune import TuneResult, edit
+
+from .conftest import ROOT, run_cli
+
+pytestmark = pytest.mark.xdist_group("tune")
+
+CASE = ROOT / "tests" / "cases" / "two_masses.yaml"
+BUDGET = 80   # enough for this case from its start (a few seconds on an idle machine)
+
+
+# --------------------------------------------------------------------------- independent
+
+
+def _plants(path: Path) -> list[tuple[np.ndarray, np.ndarray, list[str], list[str]]]:
+    """The plant and every corner of ``verify.perturbations``, read from the YAML text."""
+    doc = yaml.safe_load(path.read_text())
+    pl = doc["plant"]
+    ss = pl["state_space"]
+    nominal = {k: float(v) for k, v in pl["parameters"].items()}
+    pert = doc["verify"]["perturbations"]
+
+    def mat(rows: list[list[object]], env: dict[str, float]) -> np.ndarray:
+        return np.array([[float(eval(str(x), {"__builtins__": {}}, env)) for x in r]
+                         for r in rows])
+
+    envs = [nominal]
+    for signs in itertools.product((-1, 1), repeat=len(pert)):
+        env = dict(nominal)
+        for (name, rel), sg in zip(pert.items(), signs, strict=True):
+            env[name] = nominal[name] * (1 + sg * rel)
+        envs.append(env)
+    return [(mat(ss["A"], e), mat(ss["B"], e), ss["states"], ss["inputs"]) for e in envs]
+
+
+def _loop(man: dict, a: np.ndarray, b: np.ndarray, states: list[str], inputs: list[str],
+          channel: int, factor: complex) -> float:
+    """Spectral radius of the sampled loop with ``factor`` on one command channel."""
+    t = man["sample_time"]
+    d = man["discrete"]
+    ak, bk, ck, dk = (np.array(d[k], dtype=float) for k in ("A", "B", "C", "D"))
+    nr = len(man["signals"]["ref"])
+    cmd = [inputs.index(c) for c in man["signals"]["cmd"]]
+    meas = [states.index(m) for m in man["signals"]["meas"]]
+    n, m = a.shape[0], len(cmd)
+    e = scipy.linalg.expm(np.block([[a, b[:, cmd]], [np.zeros((m, n + m))]]) * t)
+    ad, bd = e[:n, :n], e[:n, n:]
+    cy = np.eye(n)[meas]
+    f = np.eye(m, dtype=complex)
+    f[channel, channel] = factor
+    by, dy = bk[:, nr:], dk[:, nr:]
+    closed = np.block([[ad + bd @ f @ dy @ cy, bd @ f @ ck], [by @ cy, ak]])
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
+def _bisect(stable_at: object, lo: float, hi: float, steps: int = 40) -> float:
+    """The boundary between ``lo`` (stable) and ``hi`` (unstable, or hi itself)."""
+    f = stable_at  # type: ignore[assignment]
+    if f(hi):  # type: ignore[operator]
+        return hi
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if f(mid):  # type: ignore[operator]
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def independent_margins(man: dict, path: Path) -> list[dict[str, float]]:
+    """Per plant (nominal first): the worst gain margin [dB] and phase margin [deg] over the
+    inputs, each input broken with every other loop closed."""
+    out = []
+    for a, b, states, inputs in _plants(path):
+        assert _loop(man, a, b, states, inputs, 0, 1.0) < 1.0, "unstable plant"
+        gains, phases = [], []
+        plant = (a, b, states, inputs)
+        for ch in range(len(man["signals"]["cmd"])):
+            def by_gain(db: float, ch: int = ch, plant: tuple = plant) -> bool:
+                return _loop(man, *plant, ch, 10 ** (db / 20)) < 1.0
+
+            def by_phase(deg: float, ch: int = ch, plant: tuple = plant) -> bool:
+                return all(_loop(man, *plant, ch, complex(math.cos(s * math.radians(deg)),
+                                                          math.sin(s * math.radians(deg))))
+                           < 1.0 for s in (-1, 1))
+
+            up = _bisect(by_gain, 0.0, 40.0)
+            down = -_bisect(lambda x, f=by_gain: f(-x), 0.0, 40.0)
+            gains.append(min(up, -down))
+            phases.append(_bisect(by_phase, 0.0, 180.0))
+        out.append({"gain_db": min(gains), "phase_deg": min(phases)})
+    return out
+
+
+# --------------------------------------------------------------------------- the claims
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, TuneResult]:
+    out = tmp_path_factory.mktemp("tune") / "two_masses_tuned.yaml"
+    res = cdmgen.tune(CASE, seed=1, max_evals=BUDGET)
+    out.write_text(res.text)
+    return out, res
+
+
+def test_the_tuned_vehicle_meets_what_it_claims_checked_independently(
+        tuned: tuple[Path, TuneResult]) -> None:
+    """A plant not in the repo: the start misses 45 deg; the tuned file meets +/-6 dB and
+    45 deg nominal and at all 8 corners, by bisection on the closed loop's eigenvalues."""
+    out, res = tuned
+    assert res.before is not None and not all(r.met for r in res.before)
+    assert res.met
+    man = cdmgen.build(out).manifest
+    figs = independent_margins(man, out)
+    assert len(figs) == 9
+    for f in figs:
+        assert f["gain_db"] >= 6.0 and f["phase_deg"] >= 45.0, f
+    # and the figures it printed are these (the worst over the inputs, nominal and corners)
+    after = {(r.key, r.scope): r.achieved for r in res.after}
+    assert after[("gain_margin_db", "nominal")] == pytest.approx(figs[0]["gain_db"], abs=0.3)
+    assert after[("phase_margin_deg", "nominal")] == pytest.approx(figs[0]["phase_deg"],
+                                                                   abs=1.5)
+    assert after[("gain_margin_db", "corners")] == pytest.approx(
+        min(f["gain_db"] for f in figs[1:]), abs=0.3)
+    assert after[("phase_margin_deg", "corners")] == pytest.approx(
+        min(f["phase_deg"] for f in figs[1:]), abs=1.5)
+
+
+def test_the_tuned_file_is_the_same_file_with_the_tuned_values(
+        tuned: tuple[Path, TuneResult]) -> None:
+    out, _res = tuned
+    old, new = CASE.read_text().splitlines(), out.read_text().splitlines()
+    assert len(old) == len(new)
+    changed = [i for i, (a, b) in enumerate(zip(old, new, strict=True)) if a != b]
+    assert changed, "nothing was tuned"
+    for i in changed:  # only gammas, tau and degree lines, every comment kept
+        assert new[i].split(":")[0].strip() in ("gammas", "tau", "controller"), new[i]
+        if "#" in old[i]:
+            assert old[i][old[i].index("#"):] in new[i]
+    cfg = load_config(out)
+    assert cfg.design.loops[0].tau != load_config(CASE).design.loops[0].tau
+    # it stays a CDM design with gammas and tau, and it builds as it is
+    assert all(lp.method == "cdm" and lp.gammas and isinstance(lp.tau, float)
+               for lp in cfg.design.loops)
+    assert run_cli("design", out).code == 0
+
+
+def test_the_fast_figures_equal_the_independent_ones_on_the_start() -> None:
+    """The tuner's evaluator on the configuration as given (before: it misses 45 deg)."""
+    from cdmgen.build import build
+    from cdmgen.tune.run import figures_of
+
+    res = build(load_config(CASE))
+    mine = figures_of(res)
+    figs = independent_margins(res.manifest, CASE)
+    gain = np.minimum(np.array(mine["gain_hi_db"]), -np.array(mine["gain_lo_db"])).min(axis=1)
+    phase = np.array(mine["phase_deg"]).min(axis=1)
+    for i, f in enumerate(figs):
+        assert gain[i] == pytest.approx(f["gain_db"], abs=0.3)
+        assert phase[i] == pytest.approx(f["phase_deg"], abs=1.5)
+    assert phase[0] < 45.0
+
+
+def test_the_float_matching_is_the_exact_one() -> None:
+    """Every loop's Ac and Bc from the tuner's float solve equal the exact design's, also
+    for a loop designed on the plant with the earlier loop closed (no subsystem)."""
+    from cdmgen.design import design
+    from cdmgen.plant.core import build as build_plant
+    from cdmgen.tune.space import Space
+
+    text = CASE.read_text().replace("      subsystem: [x2, v2]\n", "")
+    for cfg in (load_config(CASE), loads_config(text + "allow_unstable: true\n", "x.yaml")):
+        plant = build_plant(cfg.plant)
+        d = design(cfg, plant)
+        space = Space(cfg, plant, d)
+        ctls = space.controllers(space.start())
+        assert ctls is not None
+        for ld, (ac, bc) in zip(d.loops, ctls, strict=True):
+            ex_ac = np.array([float(x) for x in ld.controller.ac])
+            assert np.allclose(ac, ex_ac, rtol=1e-9, atol=1e-12)
+            for eb, fb in zip(ld.controller.bc, bc, strict=True):
+                assert np.allclose(fb, [float(x) for x in eb], rtol=1e-8, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+def test_the_same_seed_and_budget_give_the_same_bytes_whatever_the_workers() -> None:
+    a = cdmgen.tune(CASE, seed=3, max_evals=24, workers=2)
+    b = cdmgen.tune(CASE, seed=3, max_evals=24, workers=1)
+    assert a.text == b.text and a.changes == b.changes
+    assert a.text != CASE.read_text()
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def test_the_command_writes_the_file_and_exits_1_when_a_requirement_is_missed(
+        tmp_path: Path) -> None:
+    out = tmp_path / "t.yaml"
+    r = run_cli("tune", CASE, "-o", out, "--max-evals", "1", "--json", "--no-progress")
+    assert r.code == 1, r.err
+    doc = json.loads(r.out)
+    assert doc["met"] is False and doc["misses"] and doc["output"] == str(out)
+    assert {row["requirement"] for row in doc["after"]} == {"gain_margin_db",
+                                                            "phase_margin_deg"}
+    assert out.read_text() == CASE.read_text()  # the start is the best one evaluation found
+    r = run_cli("tune", CASE, "-o", out, "--max-evals", "1", "--no-progress")
+    assert r.code == 1 and "MISSED: phase_margin_deg (nominal, " in r.out
+    assert "before" in r.out and "after" in r.out
+
+
+def test_a_config_with_a_tune_section_generates_the_same_c(tmp_path: Path) -> None:
+    text = CASE.read_text()
+    cut = text[:text.index("tune:")]
+    with_tune = cdmgen.build(loads_config(text, "two_masses.yaml")).files
+    without = cdmgen.build(loads_config(cut, "two_masses.yaml")).files
+    assert with_tune == without
+
+
+BAD = [
+    ("no_loop", "tune:\n  loops:\n    f3: {tau: [1, 2]}\n", "tune.loops.f3", "names no loop"),
+    ("ranges", "tune:\n  loops:\n    f1: {bc_degree: [[1, 2], [1, 2]]}\n",
+     "tune.loops.f1.bc_degree", "ranges"),
+    ("low_high", "tune:\n  loops:\n    f1: {tau: [2, 1]}\n", "tune.loops.f1.tau", "low <= high"),
+    ("hold", "tune:\n  loops:\n    f1: {hold: true, tau: [1, 2]}\n", "tune.loops.f1.hold",
+     "held loop"),
+    ("unpinned", "tune:\n  loops:\n    f1: {fixed: {k1: [0, 1]}}\n", "tune.loops.f1.fixed.k1",
+     "not pinned"),
+    ("key", "tune:\n  loops:\n    f1: {gamma: [1, 2]}\n", "tune.loops.f1.gamma", "unknown key"),
+    ("improper", "tune:\n  loops:\n    f1: {ac_degree: [0, 0], bc_degree: [[3, 3]]}\n",
+     "tune.loops.f1", "proper"),
+]
+
+
+@pytest.mark.parametrize("name, section, key, words", BAD, ids=[b[0] for b in BAD])
+def test_bad_tune_sections_exit_2_naming_file_line_and_key(tmp_path: Path, name: str,
+                                                           section: str, key: str,
+                                                           words: str) -> None:
+    text = CASE.read_text()
+    text = text[:text.index("tune:")] + section
+    cfg = tmp_path / f"{name}.yaml"
+    cfg.write_text(text)
+    out = tmp_path / "out.yaml"
+    r = run_cli("tune", cfg, "-o", out, "--max-evals", "2", "--no-progress")
+    assert r.code == 2, (r.out, r.err)
+    line = r.err.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert f"{cfg}:" in line and f": {key}: " in line and words in line, line
+    head = line.split(": ")[0]
+    assert head.rsplit(":", 1)[1].isdigit()
+    assert not out.exists()
+
+
+def test_tune_refuses_a_supervisor_config_and_a_zero_budget(tmp_path: Path) -> None:
+    sup = (ROOT / "examples" / "r50_mission.yaml").read_text() + \
+        "tune:\n  loops:\n    d_lon: {tau: [1, 2]}\n"
+    cfg = tmp_path / "sup.yaml"
+    cfg.write_text(sup)
+    r = run_cli("tune", cfg, "-o", tmp_path / "o.yaml")
+    assert r.code == 2 and "single-controller" in r.err and f"{cfg}:" in r.err
+    r = run_cli("tune", CASE, "-o", tmp_path / "o.yaml", "--max-evals", "0")
+    assert r.code == 2 and "--max-evals" in r.err
+    assert not (tmp_path / "o.yaml").exists()
+
+
+# --------------------------------------------------------------------------- the editor
+
+
+def test_edits_keep_comments_and_add_missing_keys() -> None:
+    text = ("# head\nd:\n  a: [1, 2]   # kept\n  c: {x: 1}\n  b:\n    - 3\n    - 4\n"
+            "  m:\n    p: 1  # p\nz: 1\n")
+    out = edit.apply(text, [edit.Edit(("d", "a"), "[5, 6.5]"), edit.Edit(("d", "b"), "[7]"),
+                            edit.Edit(("d", "c", "y"), "2"), edit.Edit(("d", "m", "q"), "3"),
+                            edit.Edit(("d", "n"), "{k: 1}")])
+    assert yaml.safe_load(out) == {"d": {"a": [5, 6.5], "c": {"x": 1, "y": 2}, "b": [7],
+                                         "m": {"p": 1, "q": 3}, "n": {"k": 1}}, "z": 1}
+    assert "# head" in out and "# kept" in out and "# p" in out
+    assert edit.number(7.0) == "7" and edit.number(0.000123456789) == "0.000123457"
+    assert edit.number(1.5e-7) == "1.5e-07" and edit.number(2e-7) == "2.0e-07"
+    assert yaml.safe_load(edit.number(2e-7)) == 2e-7   # a float for YAML 1.1 too
