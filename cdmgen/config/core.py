@@ -37,6 +37,7 @@ from .expr import (
     read_parameters,
     read_units,
 )
+from .requirements import RequirementsSpec, parse_requirements
 from .schema import Node, check_c_identifier
 from .tune import TuneSpec, parse_tune
 from .yamlsrc import Source, load, loads
@@ -202,6 +203,8 @@ class Config:
     supervisor : SupervisorSpec or None
         A supervisor config's modes and transitions (``conditions`` and ``supervisor``);
         then ``plant`` and ``design`` are those of the initial mode.
+    requirements : RequirementsSpec
+        The margins and damping the finished vehicle must keep (``requirements``).
     tune : TuneSpec or None
         The bounds ``cdmgen tune`` works within (:mod:`cdmgen.config.tune`).
     """
@@ -219,6 +222,7 @@ class Config:
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
     supervisor: SupervisorSpec | None = None
+    requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
     tune: TuneSpec | None = None
 
     def locate(self, err: DesignError) -> ConfigError:
@@ -227,7 +231,8 @@ class Config:
 
 
 ROOT_KEYS = ("name", "plant", "design", "allow_unstable", "realize", "discretization",
-             "codegen", "verify", "target", "report", "conditions", "supervisor", "tune")
+             "codegen", "verify", "target", "report", "conditions", "supervisor", "requirements",
+             "tune")
 
 
 def parse(src: Source) -> Config:
@@ -289,6 +294,7 @@ def parse(src: Source) -> Config:
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
                   target=parse_target(root.child("target")), report=report, source=src,
+                  requirements=parse_requirements(root.child("requirements")),
                   tune=parse_tune(root.child("tune")))
 
 
