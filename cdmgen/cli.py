@@ -287,9 +287,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps({**res.to_json(), "output": str(out)}, indent=2,
                                     sort_keys=True, allow_nan=False) + "\n")
     else:
+        from .tune.run import miss_text
+
         verdict = ("every requirement met" if res.met else
-                   "MISSED: " + "; ".join(f"{r.key} ({r.scope}, {r.where})"
-                                          for r in res.misses))
+                   "MISSED: " + "; ".join(miss_text(r) for r in res.misses))
         lines = [f"{cfg.name}: tuned with seed {res.seed}, {res.evaluations} evaluations; "
                  f"wrote {out}", res.table(), f"  {verdict}; worst margin ratio (achieved / "
                  f"required) {res.worst_ratio:.3f}"]

@@ -3,9 +3,9 @@
 The independent check reads the plant from the YAML file with this file's own evaluation of
 its entries, samples it with scipy's matrix exponential (ZOH), closes it with the discrete
 controller exactly as ``manifest.json`` gives it, and finds each input's stable gain interval
-and phase margin by bisection on the eigenvalues of the closed loop with a real gain (or a
-unit complex factor) on that input alone: no frequency response, no cdmgen model or loop
-code.
+and phase margin from the eigenvalues of the closed loop with a real gain (or a unit complex
+factor) on that input alone, scanned outwards from 1 and bisected where the loop first goes
+unstable: no frequency response, no cdmgen model or loop code.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ import yaml
 
 import cdmgen
 from cdmgen.config.core import load_config, loads_config
+from cdmgen.design.requirements import Outcome
 from cdmgen.tune import TuneResult, edit
 
 from .conftest import ROOT, run_cli
@@ -35,7 +37,7 @@ BUDGET = 80   # enough for this case from its start (a few seconds on an idle ma
 # --------------------------------------------------------------------------- independent
 
 
-def _plants(path: Path) -> list[tuple[np.ndarray, np.ndarray, list[str], list[str]]]:
+def _plants(path: Path) -> list[tuple[str, np.ndarray, np.ndarray, list[str], list[str]]]:
     """The plant and every corner of ``verify.perturbations``, read from the YAML text."""
     doc = yaml.safe_load(path.read_text())
     pl = doc["plant"]
@@ -47,13 +49,16 @@ def _plants(path: Path) -> list[tuple[np.ndarray, np.ndarray, list[str], list[st
         return np.array([[float(eval(str(x), {"__builtins__": {}}, env)) for x in r]
                          for r in rows])
 
-    envs = [nominal]
+    envs = [("nominal", nominal)]
     for signs in itertools.product((-1, 1), repeat=len(pert)):
         env = dict(nominal)
         for (name, rel), sg in zip(pert.items(), signs, strict=True):
             env[name] = nominal[name] * (1 + sg * rel)
-        envs.append(env)
-    return [(mat(ss["A"], e), mat(ss["B"], e), ss["states"], ss["inputs"]) for e in envs]
+        label = " ".join(f"{n}{'+' if sg > 0 else '-'}{rel * 100:g}%"
+                         for (n, rel), sg in zip(pert.items(), signs, strict=True))
+        envs.append((label, env))
+    return [(label, mat(ss["A"], e), mat(ss["B"], e), ss["states"], ss["inputs"])
+            for label, e in envs]
 
 
 def _loop(man: dict, a: np.ndarray, b: np.ndarray, states: list[str], inputs: list[str],
@@ -76,29 +81,34 @@ def _loop(man: dict, a: np.ndarray, b: np.ndarray, states: list[str], inputs: li
     return float(np.max(np.abs(np.linalg.eigvals(closed))))
 
 
-def _bisect(stable_at: object, lo: float, hi: float, steps: int = 40) -> float:
-    """The boundary between ``lo`` (stable) and ``hi`` (unstable, or hi itself)."""
-    f = stable_at  # type: ignore[assignment]
-    if f(hi):  # type: ignore[operator]
-        return hi
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        if f(mid):  # type: ignore[operator]
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+def _boundary(stable_at: Callable[[float], bool], top: float, step: float) -> float:
+    """The first x in (0, top] where ``stable_at`` fails, scanning by ``step`` from 0 and
+    bisecting the step where it does (``top`` when it never fails)."""
+    lo = 0.0
+    while lo < top:
+        hi = min(lo + step, top)
+        if not stable_at(hi):
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                if stable_at(mid):
+                    lo = mid
+                else:
+                    hi = mid
+            return 0.5 * (lo + hi)
+        lo = hi
+    return top
 
 
-def independent_margins(man: dict, path: Path) -> list[dict[str, float]]:
-    """Per plant (nominal first): the worst gain margin [dB] and phase margin [deg] over the
-    inputs, each input broken with every other loop closed."""
-    out = []
-    for a, b, states, inputs in _plants(path):
+def independent_margins(man: dict, path: Path) -> dict[str, dict[str, dict[str, float]]]:
+    """Per plant (by corner label, ``nominal`` first) and input: the stable gain interval
+    ``down``, ``up`` [dB] and the phase margin [deg], that input broken with every other
+    loop closed."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for label, a, b, states, inputs in _plants(path):
         assert _loop(man, a, b, states, inputs, 0, 1.0) < 1.0, "unstable plant"
-        gains, phases = [], []
         plant = (a, b, states, inputs)
-        for ch in range(len(man["signals"]["cmd"])):
+        out[label] = {}
+        for ch, cmd in enumerate(man["signals"]["cmd"]):
             def by_gain(db: float, ch: int = ch, plant: tuple = plant) -> bool:
                 return _loop(man, *plant, ch, 10 ** (db / 20)) < 1.0
 
@@ -107,12 +117,33 @@ def independent_margins(man: dict, path: Path) -> list[dict[str, float]]:
                                                           math.sin(s * math.radians(deg))))
                            < 1.0 for s in (-1, 1))
 
-            up = _bisect(by_gain, 0.0, 40.0)
-            down = -_bisect(lambda x, f=by_gain: f(-x), 0.0, 40.0)
-            gains.append(min(up, -down))
-            phases.append(_bisect(by_phase, 0.0, 180.0))
-        out.append({"gain_db": min(gains), "phase_deg": min(phases)})
+            out[label][cmd] = {"up": _boundary(by_gain, 40.0, 0.5),
+                               "down": -_boundary(lambda x, f=by_gain: f(-x), 40.0, 0.5),
+                               "phase": _boundary(by_phase, 180.0, 1.0)}
     return out
+
+
+def agrees(outcome: Outcome, figs: dict[str, dict[str, dict[str, float]]]) -> None:
+    """The reported figures (nominal and the worst corner) are the independent ones: 0.3 dB
+    (a side beyond 40 dB counts as unbounded) and 1.5 deg."""
+    for r in outcome.results:
+        label = r.corner or "nominal"
+        mine = figs[label][r.where]
+        if r.requirement.key == "gain_margin_db":
+            assert isinstance(r.figure, tuple)
+            lo, hi = r.figure
+            for got, ref in ((hi, mine["up"]), (None if lo is None else -lo, -mine["down"])):
+                if ref >= 40.0:
+                    assert got is None or got > 39.0, (r, mine)
+                else:
+                    assert got is not None and got == pytest.approx(ref, abs=0.3), (r, mine)
+        elif r.requirement.key == "phase_margin_deg":
+            assert r.figure == pytest.approx(mine["phase"], abs=1.5), (r, mine)
+    # the corner rows are the worst corners
+    for r in outcome.results:
+        if r.requirement.scope == "corners" and r.requirement.key == "phase_margin_deg":
+            worst = min(f[r.where]["phase"] for lab, f in figs.items() if lab != "nominal")
+            assert r.figure == pytest.approx(worst, abs=1.5)
 
 
 # --------------------------------------------------------------------------- the claims
@@ -131,22 +162,16 @@ def test_the_tuned_vehicle_meets_what_it_claims_checked_independently(
     """A plant not in the repo: the start misses 45 deg; the tuned file meets +/-6 dB and
     45 deg nominal and at all 8 corners, by bisection on the closed loop's eigenvalues."""
     out, res = tuned
-    assert res.before is not None and not all(r.met for r in res.before)
-    assert res.met
+    assert res.before is not None and not res.before.met
+    assert res.met and res.after.met and not res.misses
     man = cdmgen.build(out).manifest
     figs = independent_margins(man, out)
     assert len(figs) == 9
-    for f in figs:
-        assert f["gain_db"] >= 6.0 and f["phase_deg"] >= 45.0, f
-    # and the figures it printed are these (the worst over the inputs, nominal and corners)
-    after = {(r.key, r.scope): r.achieved for r in res.after}
-    assert after[("gain_margin_db", "nominal")] == pytest.approx(figs[0]["gain_db"], abs=0.3)
-    assert after[("phase_margin_deg", "nominal")] == pytest.approx(figs[0]["phase_deg"],
-                                                                   abs=1.5)
-    assert after[("gain_margin_db", "corners")] == pytest.approx(
-        min(f["gain_db"] for f in figs[1:]), abs=0.3)
-    assert after[("phase_margin_deg", "corners")] == pytest.approx(
-        min(f["phase_deg"] for f in figs[1:]), abs=1.5)
+    for label, per in figs.items():
+        for cmd, f in per.items():
+            assert f["up"] >= 6.0 and f["down"] <= -6.0 and f["phase"] >= 45.0, (label, cmd)
+    agrees(res.after, figs)
+    assert res.worst_ratio > 1.0
 
 
 def test_the_tuned_file_is_the_same_file_with_the_tuned_values(
@@ -169,19 +194,23 @@ def test_the_tuned_file_is_the_same_file_with_the_tuned_values(
 
 
 def test_the_fast_figures_equal_the_independent_ones_on_the_start() -> None:
-    """The tuner's evaluator on the configuration as given (before: it misses 45 deg)."""
+    """The tuner's float evaluator on the configuration as given (it misses 45 deg)."""
     from cdmgen.build import build
     from cdmgen.tune.run import figures_of
 
     res = build(load_config(CASE))
     mine = figures_of(res)
     figs = independent_margins(res.manifest, CASE)
-    gain = np.minimum(np.array(mine["gain_hi_db"]), -np.array(mine["gain_lo_db"])).min(axis=1)
-    phase = np.array(mine["phase_deg"]).min(axis=1)
-    for i, f in enumerate(figs):
-        assert gain[i] == pytest.approx(f["gain_db"], abs=0.3)
-        assert phase[i] == pytest.approx(f["phase_deg"], abs=1.5)
-    assert phase[0] < 45.0
+    for i, label in enumerate(mine["labels"]):
+        for j, cmd in enumerate(mine["inputs"]):
+            ref = figs[label][cmd]
+            assert mine["phase_deg"][i][j] == pytest.approx(ref["phase"], abs=1.5)
+            hi, lo = mine["gain_hi_db"][i][j], mine["gain_lo_db"][i][j]
+            assert (hi > 39.0) if ref["up"] >= 40.0 else hi == pytest.approx(ref["up"],
+                                                                                abs=0.3)
+            assert (lo < -39.0) if ref["down"] <= -40.0 else lo == pytest.approx(
+                ref["down"], abs=0.3)
+    assert min(mine["phase_deg"][0]) < 45.0
 
 
 def test_the_float_matching_is_the_exact_one() -> None:
@@ -225,11 +254,12 @@ def test_the_command_writes_the_file_and_exits_1_when_a_requirement_is_missed(
     assert r.code == 1, r.err
     doc = json.loads(r.out)
     assert doc["met"] is False and doc["misses"] and doc["output"] == str(out)
-    assert {row["requirement"] for row in doc["after"]} == {"gain_margin_db",
-                                                            "phase_margin_deg"}
+    assert {row["key"] for row in doc["after"]["results"]} == {"gain_margin_db",
+                                                               "phase_margin_deg"}
+    assert doc["before"] == doc["after"]
     assert out.read_text() == CASE.read_text()  # the start is the best one evaluation found
     r = run_cli("tune", CASE, "-o", out, "--max-evals", "1", "--no-progress")
-    assert r.code == 1 and "MISSED: phase_margin_deg (nominal, " in r.out
+    assert r.code == 1 and "MISSED: phase_margin_deg (nominal) at f1: " in r.out
     assert "before" in r.out and "after" in r.out
 
 

@@ -1,19 +1,18 @@
 """``cdmgen tune``: the CDM knobs of every loop chosen to meet the requirements.
 
-Nominal and at every perturbation corner.
-
-The pipeline: the configuration as it stands is designed exactly and its figures measured
-(the *before* column); the knob space is searched with the float evaluator
-(:mod:`cdmgen.tune.search`, :mod:`cdmgen.tune.fast`); the best points are designed again
-exactly (:mod:`cdmgen.design`), built as ``cdmgen build`` builds them (the controller the
-target runs, its coefficients rounded to the target type) and measured on a fine grid (the
-*after* column): the first that confirms is the answer, written into the user's text
-(:mod:`cdmgen.tune.edit`).
+Nominal and at every perturbation corner. The pipeline: the configuration as it stands is
+designed exactly, built and checked against its requirements with the margins of the
+finished vehicle (:mod:`cdmgen.design.requirements` on the sampled-data loop's
+:class:`~cdmgen.design.margins.VehicleMargins`: the *before* column); the knob space is
+searched with the float evaluator (:mod:`cdmgen.tune.search`, :mod:`cdmgen.tune.fast`);
+the best points are designed again exactly (:mod:`cdmgen.design`), built as ``cdmgen build``
+builds them (the controller the target runs, its coefficients rounded to the target type)
+and checked the same way (the *after* column): the first that meets every requirement is
+the answer, written into the user's text (:mod:`cdmgen.tune.edit`).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -24,20 +23,22 @@ from ..build import BuildResult
 from ..build import build as build_config
 from ..codegen.lower import rounded
 from ..config.core import Config, loads_config
+from ..config.requirements import RequirementsSpec
 from ..design import design
+from ..design.requirements import Outcome, Result, check, resolve
 from ..errors import CdmgenError, CheckFailed, ConfigError, DesignError
 from ..plant.core import build as build_plant
 from .edit import Edit, apply, flow
 from .fast import Figures, evaluate
 from .objective import Objective
 from .problem import Problem
-from .score import Requirements, Row, default_requirements, rank
+from .score import Requirements, from_resolved, mil_f_9490d, rank_outcome
 from .search import Pool, search
 from .space import LoopPoint, Space
 
 DEFAULT_EVALS = 1500     # the default budget: evaluations, never a time
 DEFAULT_SEED = 1
-CONFIRM_FREQ = 1000      # grid of the confirmation
+SEARCH_FREQ = 240        # grid of the float evaluator (log-spaced to the Nyquist frequency)
 CONFIRM_TRIES = 3        # best points designed exactly before giving up on a confirmation
 
 
@@ -49,10 +50,11 @@ class TuneResult:
     ----------
     text : str
         The tuned configuration (the user's text with the tuned values).
-    before : list of Row or None
-        Every requirement with the configuration's own figures (None: it does not design).
-    after : list of Row
-        The same for the tuned configuration (exact design, built as the target runs it).
+    before : Outcome or None
+        Every requirement checked on the configuration as given (None: it does not design).
+    after : Outcome
+        The same for the tuned configuration (exact design, built as the target runs it,
+        the margins of the finished vehicle).
     met : bool
         Every requirement is met by the tuned configuration.
     changes : list of str
@@ -62,13 +64,14 @@ class TuneResult:
     seed, budget : int
         The search's seed and budget.
     worst_ratio : float
-        The tuned design's worst margin ratio (achieved / required, the smallest over the
-        margin requirements; the figure the tuner maximises once every requirement is met).
+        The tuned design's worst margin ratio: the smallest achieved / required over the
+        margin requirements (each side of a gain interval apart; the least damping is a
+        constraint, not in it), the figure the tuner maximises once every requirement is met.
     """
 
     text: str
-    before: list[Row] | None
-    after: list[Row]
+    before: Outcome | None
+    after: Outcome
     met: bool
     changes: list[str]
     evaluations: int
@@ -77,9 +80,9 @@ class TuneResult:
     worst_ratio: float
 
     @property
-    def misses(self) -> list[Row]:
+    def misses(self) -> tuple[Result, ...]:
         """The requirements the tuned configuration does not meet."""
-        return [r for r in self.after if not r.met]
+        return self.after.unmet
 
     def table(self) -> str:
         """The before/after table of every requirement."""
@@ -87,44 +90,41 @@ class TuneResult:
 
     def to_json(self) -> dict[str, Any]:
         """The result as plain JSON types (``cdmgen tune --json``)."""
-        def row(r: Row) -> dict[str, Any]:
-            return {"requirement": r.key, "scope": r.scope, "required": r.required,
-                    "achieved": _finite(r.achieved), "met": r.met, "where": r.where,
-                    "stable": r.stable}
-
-        return {"met": self.met, "misses": [f"{r.key} ({r.scope})" for r in self.misses],
-                "before": None if self.before is None else [row(r) for r in self.before],
-                "after": [row(r) for r in self.after], "changes": self.changes,
+        return {"met": self.met,
+                "misses": [miss_text(r) for r in self.misses],
+                "before": None if self.before is None else self.before.to_json(),
+                "after": self.after.to_json(), "changes": self.changes,
                 "evaluations": self.evaluations, "seed": self.seed, "budget": self.budget,
-                "worst_margin_ratio": _finite(self.worst_ratio)}
+                "worst_margin_ratio": float(f"{self.worst_ratio:.6g}")}
 
 
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
+def miss_text(r: Result) -> str:
+    """``phase_margin_deg (nominal) at d_lon: 33.7 deg, required >= 45 deg``."""
+    q = r.requirement
+    at = f" at {r.where}" + (f", {r.corner}" if r.corner else "")
+    return f"{q.key} ({q.scope}){at}: {r.figure_text}, required {q.text}"
 
 
-UNITS = {"least_damping": "", "gain_margin_db": " dB", "phase_margin_deg": " deg",
-         "delay_margin_s": " s", "disk_margin": ""}
-
-
-def _fig(r: Row | None) -> str:
+def _cell(r: Result | None) -> str:
     if r is None:
         return "-"
-    v = r.achieved
-    if not r.stable:
-        return "UNSTABLE"
-    txt = "unbounded" if v == math.inf else f"{v:.3g}{UNITS[r.key]}"
-    return f"{txt} {'met' if r.met else 'MISSED'}"
+    return f"{r.figure_text} {'met' if r.met else 'MISSED'}"
 
 
-def format_table(before: list[Row] | None, after: list[Row]) -> str:
-    """The before/after table (one line per requirement)."""
-    head = ("requirement", "scope", "required", "before", "after", "where (after)")
+def format_table(before: Outcome | None, after: Outcome) -> str:
+    """The before/after table (one line per requirement and place)."""
+    if not after.results:
+        return "requirements: none in force"
+    old = {} if before is None else {(r.requirement.key, r.requirement.scope, r.where): r
+                                     for r in before.results}
+    head = ("requirement", "scope", "where", "required", "before", "after", "worst corner")
     lines = []
-    for i, r in enumerate(after):
-        b = before[i] if before is not None and i < len(before) else None
-        lines.append((r.key, r.scope, f">= {r.required:g}{UNITS[r.key]}",
-                      _fig(b) if before is not None else "does not design", _fig(r), r.where))
+    for r in after.results:
+        q = r.requirement
+        b = old.get((q.key, q.scope, r.where))
+        lines.append((q.key, q.scope, r.where, q.text,
+                      _cell(b) if before is not None else "does not design", _cell(r),
+                      r.corner or "-"))
     widths = [max(len(x[i]) for x in [head, *lines]) for i in range(len(head))]
     out = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip()]
     out += ["  ".join(c.ljust(w) for c, w in zip(x, widths, strict=True)).rstrip()
@@ -133,11 +133,12 @@ def format_table(before: list[Row] | None, after: list[Row]) -> str:
 
 
 def requirements_of(cfg: Config, n_inputs: int) -> Requirements:
-    """The requirements a configuration states (its ``requirements:`` section).
+    """The requirements in force: the config's ``requirements:`` section.
 
-    Without one, the default: MIL-F-9490D's +/-6 dB and 45 deg for several inputs.
+    Its defaults resolved (:func:`cdmgen.design.requirements.resolve`: MIL-F-9490D's
+    +/-6 dB and 45 deg for several inputs).
     """
-    return default_requirements(n_inputs)
+    return from_resolved(resolve(cfg.requirements, n_inputs))
 
 
 def _guide(req: Requirements) -> Requirements:
@@ -146,20 +147,7 @@ def _guide(req: Requirements) -> Requirements:
     ``req`` itself when it asks for a margin, else MIL-F-9490D's figures (only to rank;
     nothing is required of them).
     """
-    if any(k != "least_damping" for k, _v in (*req.nominal.items(), *req.corners.items())):
-        return req
-    mil = default_requirements(2)
-    return mil
-
-
-def build_figures(res: BuildResult, problem: Problem, fine: Problem) -> Figures:
-    """The figures of a build: the controller the target runs on the fine-grid plants."""
-    dc = rounded(res.discrete, res.ir.dtype)
-    nr = len(res.controller.ref)
-    meas = list(res.controller.meas)
-    cols = [meas.index(m) for m in problem.meas]
-    ctl = (dc.a, dc.b[:, nr:][:, cols], dc.c, dc.d[:, nr:][:, cols])
-    return evaluate(fine.plants, ctl, multiloop=tuple(range(len(fine.plants.labels))))
+    return req if req.margins else mil_f_9490d()
 
 
 def _exact(cfg: Config) -> BuildResult | None:
@@ -171,6 +159,24 @@ def _exact(cfg: Config) -> BuildResult | None:
         return build_config(replace(cfg, allow_unstable=True))
     except (DesignError, CheckFailed):
         return None
+
+
+def _outcome(res: BuildResult) -> Outcome:
+    assert res.requirements is not None and res.margins is not None
+    return res.requirements
+
+
+def _exact_key(res: BuildResult, guided: bool) -> tuple[bool, float]:
+    """The ranking key of a build: its requirements met, its worst margin ratio."""
+    out = _outcome(res)
+    guide = None
+    if guided:
+        assert res.margins is not None
+        guide = check(_MIL, res.margins)
+    return rank_outcome(out, guide)
+
+
+_MIL = resolve(RequirementsSpec(), 2)   # the MIL-F-9490D default of several inputs
 
 
 def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVALS,
@@ -212,8 +218,7 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
     base_res = _exact(cfg)
     baseline = base_res.design if base_res is not None else _design_or_none(cfg, plant)
     try:
-        problem = Problem(cfg, plant, baseline, n_freq=240)
-        fine = Problem(cfg, plant, baseline, n_freq=CONFIRM_FREQ)
+        problem = Problem(cfg, plant, baseline, n_freq=SEARCH_FREQ)
     except DesignError as err:
         raise cfg.locate(err) from None
     space = problem.space
@@ -222,10 +227,8 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
                           "(or every one is held)", source=cfg.source.name)
     req = requirements_of(cfg, len(space.loops))
     guide = _guide(req)
+    guided = guide is not req
     obj = Objective(problem, req, guide)
-    conf = Objective(fine, req, guide)
-    before = conf.rows(build_figures(base_res, problem, fine)) if base_res is not None \
-        else None
     x0, s0 = space.encode(space.start())
     done = 0
 
@@ -241,7 +244,7 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
                        advance=advance)
     finally:
         pool.close()
-    best: tuple[tuple[bool, float], tuple[LoopPoint, ...], list[Row]] | None = None
+    best: tuple[tuple[bool, float], tuple[LoopPoint, ...], BuildResult] | None = None
     for key0, x, s in found.ranked:
         if best is not None and not key0[0]:
             break  # the search's best missed a requirement: no other point will do better
@@ -249,26 +252,24 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
         res = _exact(space.apply(point))
         if res is None:
             continue
-        rs = conf.rows(build_figures(res, problem, fine))
-        k = rank(rs)
-        if guide is not req and k[0]:
-            k = (True, rank(conf.rows(build_figures(res, problem, fine), guide))[1])
-        if best is None or (k[0], k[1]) > (best[0][0], best[0][1]):
-            best = (k, point, rs)
+        k = _exact_key(res, guided)
+        if best is None or k > best[0]:
+            best = (k, point, res)
         if k[0]:
             break
+    if base_res is not None:
+        k0 = _exact_key(base_res, guided)
+        if best is None or k0 >= best[0]:
+            best = (k0, space.start(), base_res)   # never worse than what was given
     if best is None:
-        if before is None:
-            raise CdmgenError("no candidate the search found designs exactly, and the "
-                              "configuration does not design as it stands")
-        best = (rank(before), space.start(), before)
-    if before is not None and (rank(before)[0], rank(before)[1]) > (best[0][0], best[0][1]):
-        best = (rank(before), space.start(), before)   # never worse than what was given
-    key, point, after = best
+        raise CdmgenError("no candidate the search found designs exactly, and the "
+                          "configuration does not design as it stands")
+    key, point, res = best
     edits, changes = _edits(space, point)
     out_text = apply(text, edits)
     loads_config(out_text, cfg.source.name)  # the tuned file parses (a defect otherwise)
-    return TuneResult(text=out_text, before=before, after=after, met=key[0], changes=changes,
+    return TuneResult(text=out_text, before=None if base_res is None else _outcome(base_res),
+                      after=_outcome(res), met=key[0], changes=changes,
                       evaluations=found.evaluations, seed=seed, budget=max_evals,
                       worst_ratio=key[1])
 
@@ -338,15 +339,28 @@ def _has(cfg: Config, path: tuple[str | int, ...]) -> bool:
     return True
 
 
-def figures_of(res: BuildResult) -> dict[str, Any]:
-    """The tuner's figures of a build (nominal and corners), as plain numbers.
+def build_figures(res: BuildResult, problem: Problem) -> Figures:
+    """The float evaluator's figures of a build on ``problem``'s plants.
+
+    The controller the target runs: its coefficients rounded to the target type.
+    """
+    dc = rounded(res.discrete, res.ir.dtype)
+    nr = len(res.controller.ref)
+    meas = list(res.controller.meas)
+    cols = [meas.index(m) for m in problem.meas]
+    ctl = (dc.a, dc.b[:, nr:][:, cols], dc.c, dc.d[:, nr:][:, cols])
+    return evaluate(problem.plants, ctl, multiloop=tuple(range(len(problem.plants.labels))))
+
+
+def figures_of(res: BuildResult, n_freq: int = 1000) -> dict[str, Any]:
+    """The float evaluator's figures of a build (nominal and corners), as plain numbers.
 
     For the tests and the benchmark.
     """
     cfg = res.config
     plant = build_plant(cfg.plant)
-    pr = Problem(cfg, plant, res.design, n_freq=CONFIRM_FREQ)
-    f = build_figures(res, pr, pr)
+    pr = Problem(cfg, plant, res.design, n_freq=n_freq)
+    f = build_figures(res, pr)
     return {"damping": f.damping.tolist(), "gain_lo_db": f.gain_lo_db.tolist(),
             "gain_hi_db": f.gain_hi_db.tolist(), "phase_deg": f.phase_deg.tolist(),
             "multiloop": f.multiloop.tolist(), "labels": list(pr.plants.labels),
