@@ -9,21 +9,32 @@
 #           stabilizer-bar state c (Ac = 0.6439 couples it into the flapping a: without it the
 #           paper's d_lon loop keeps a least damping of 0.117) and without w: feeding w back
 #           through d_lon couples the lateral flapping into the pitch loop through Zb = -131.
-#           Ac = s (l1 s + 1), Bc_u = k1 s + k0, Bc_theta = k4 s^2 + k3 s + k2: a degree-2
-#           attitude polynomial, i.e. pitch rate and its derivative.
+#           Ac = s (l2 s^2 + l1 s + 1), Bc_u = k1 s + k0, Bc_theta = k5 s^3 + k4 s^2 + k3 s
+#           + k2: a degree-3 attitude polynomial (pitch rate and its first two derivatives).
 #   loop 1, d_col: heave velocity w, on [w] (w' = Zw w + Zcol d_col): Ac = s, Bc_w of degree 1.
 #   loop 2, d_lat: lateral velocity v, on [v, p, phi, b, d] (with the stabilizer-bar state d),
-#           Ac = s (l2 s^2 + l1 s + 1), Bc_v = k1 s + k0, Bc_phi = k4 s^2 + k3 s + k2.
-#   loop 3, d_ped: yaw rate r, on [r, r_fb] (with the yaw damper): as in r50_hover_lat.yaml.
+#           Ac = s (l2 s^2 + l1 s + 1), Bc_v = k1 s + k0, Bc_phi of degree 3 as for d_lon.
+#   loop 3, d_ped: yaw rate r, on [r, r_fb] (with the yaw damper): Ac = s (l1 s + 1), Bc_r of
+#           degree 1.
 # The matching of loops 0 and 2 has a null direction (Bc_u and Bc_theta, Bc_v and Bc_phi
 # enter P in linear combination on these subsystems, mostly along the attitude gain k2): it is
 # pinned with fixed: {k2: 0}, never resolved by least squares. k2 = 0 also leaves the velocity
 # integrators alone at DC, so u, v (and w, r) track their references exactly on any plant.
-# tau and the gammas were chosen by a search over the coupled model's least damping (README,
-# "The four-axis controller"); on their own subsystems the four loops have least dampings of
-# 0.80, 0.79, 0.53 and 0.70; on the coupled model the whole loop has 0.500 (0.531 sampled at
-# 100 Hz) and its worst corner of the 64 below 0.417 (sampled). The lateral, yaw and stabilizer-bar derivatives are from the secondary source and
-# unconfirmed (Nv and Nw flagged, R50_MODEL.md).
+#
+# Designed to the requirements below (issue 17): the gammas, tau and degrees are the output of
+# `cdmgen tune bench/r50_hover_full_start.yaml` (seed 1, 1500 evaluations) from the design of
+# before (+1.5 dB and 9.5 deg at d_lon, +3.9 dB and 21.5 deg at d_lat, a multi-loop disk
+# margin of 0.137: bench/r50_hover_full_start.yaml keeps it). Far from Manabe's standard form,
+# with one more controller degree on both cyclic loops. Sampled at 100 Hz (the ZOH coupled
+# model, the controller as float32 rounds it), every other loop closed at each input break:
+#   d_lon -13.2 .. +16.3 dB, 80.6 deg; d_col .. +38.2 dB, 66.8 deg; d_lat -18.7 .. +18.7 dB,
+#   60.0 deg; d_ped .. +25.2 dB, 60.4 deg; multi-loop input disk margin 1.02 (guaranteed
+#   bound); least damping 0.507 (0.496 continuous);
+#   worst of the 64 corners below: +/-11.3 dB (d_lon), 59.2 deg (d_ped), damping 0.452.
+# On their own subsystems the four loops have least dampings of 0.56, 0.69, 0.37 and 0.51: the
+# subsystem figures say little; the coupled ones are the design. What limits it: see
+# docs/guide/tune.md. The lateral, yaw and stabilizer-bar derivatives are from the secondary
+# source and unconfirmed (Nv and Nw flagged, R50_MODEL.md).
 name: r50_hover_full
 plant:
   builtin: r50
@@ -35,35 +46,35 @@ design:
       subsystem: [u, q, theta, a, c]
       outputs: [u, theta]
       reference: u              # forward velocity command u_ref [ft/s]
-      controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1, 2]}
-      gammas: [3, 2.5, 2, 2]
-      tau: 7
+      controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+      gammas: [2.20124, 2.81083, 5.05626, 1.59147, 2.32037, 1.74964]
+      tau: 5.7474
       fixed: {k2: 0}            # the null direction of the matching, pinned
     - input: d_col
       subsystem: [w]
       outputs: [w]
       reference: w              # heave velocity command w_ref [ft/s], positive down
       controller: {ac_degree: 0, ac_fixed_factor: [1, 0], bc_degree: [1]}
-      gammas: [2.5]
-      tau: 1
+      gammas: [1.91748]
+      tau: 0.622691
     - input: d_lat
       subsystem: [v, p, phi, b, d]
       outputs: [v, phi]
       reference: v              # lateral velocity command v_ref [ft/s]
-      controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 2]}
-      gammas: [2.5, 3, 2.5, 2, 2]
-      tau: 6
+      controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+      gammas: [3.61477, 2.81809, 2.34263, 2.22246, 1.83013, 1.51194]
+      tau: 5.27122
       fixed: {k2: 0}            # the null direction of the matching, pinned
     - input: d_ped
       subsystem: [r, r_fb]
       outputs: [r]
       reference: r              # yaw rate command r_ref [rad/s]
       controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1]}
-      gammas: [4, 2]
-      tau: 0.3
+      gammas: [1.80189, 3.00381]
+      tau: 0.505797
 discretization:
-  # matched pole-zero, as r50_hover_lat.yaml: the d_ped controller's pole near -67 rad/s is
-  # kept where it is at 100 Hz
+  # matched pole-zero, as r50_hover_lat.yaml: every controller pole is kept where it is at
+  # 100 Hz (e^{sT})
   method: matched
   sample_time: 0.01             # 100 Hz flight computer frame
 codegen:
@@ -88,3 +99,20 @@ verify:
   # and the acceptance grid of issue 10, +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr (64 corners),
   # closed around the sampled coupled model (eigenvalues)
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}
+requirements:
+  # issue 17's goal for the bundled vehicle: MIL-F-9490D's +/-6 dB and 45 deg at every
+  # input break, a multi-loop input disk margin and a least damping, sampled at 100 Hz
+  least_damping: 0.45           # the sampled-data closed loop, nominal
+  gain_margin_db: 6             # +/-6 dB at every input break, every other loop closed
+  phase_margin_deg: 45          # at every input break
+  disk_margin: 0.75             # multi-loop input disk margin (guaranteed bound), nominal
+  corners:                      # the 64 corners of verify.coupled_perturbations
+    least_damping: 0.40
+    disk_margin: null           # nominal only (the corners' figure is reported)
+tune:
+  # what cdmgen tune may change besides every loop's gammas and tau: one more controller
+  # degree for the cyclic loops (Ac = s (l2 s^2 + l1 s + 1), an attitude polynomial of
+  # degree 3)
+  loops:
+    d_lon: {ac_degree: [1, 2], bc_degree: [[1, 1], [2, 3]]}
+    d_lat: {ac_degree: [2, 2], bc_degree: [[1, 1], [2, 3]]}

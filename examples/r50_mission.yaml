@@ -5,9 +5,10 @@
 #   mode 1  forward     the forward-flight condition's controller (r50_forward_full.yaml), fed
 #                       the deviations from its trim (u - 15 ft/s, u_ref - 15 ft/s)
 #   mode 2  hover_q     the theta-failure mode of hover: the d_lon loop on pitch rate q
-#                       instead of the pitch angle theta (Bc_q = k3 s + k2 is
-#                       Bc_theta = k4 s^2 + k3 s with k2 = 0 written on q = s theta: the same
-#                       loop polynomial, without the theta sensor)
+#                       instead of the pitch angle theta (Bc_q = k4 s^2 + k3 s + k2 is
+#                       Bc_theta = k5 s^3 + k4 s^2 + k3 s with k2 = 0 written on q = s theta:
+#                       the same loop polynomial, the same gammas and tau, without the theta
+#                       sensor)
 #   mode 3  forward_q   the theta-failure mode of forward flight (the same q loop, fed the
 #                       forward trim's deviations)
 #
@@ -20,28 +21,32 @@
 # A degraded mode stays in its condition until theta recovers (no speed switch while
 # degraded: the supervisor's designer keeps the mode logic small, as ArduPilot's maintainers
 # advise).
-# A corrupted mode value falls to the safe mode, hover (its design is the forward design on
-# the subsystems, and r50_forward_full.yaml shows it stable on the forward-flight plant).
+# A corrupted mode value falls to the safe mode, hover (stable on the forward-flight plant
+# too: r50_forward_full.yaml says what the hover loops keep there).
+#
+# Each condition's loops are tuned to the requirements below on its own coupled model
+# (`cdmgen tune`, issue 17): r50_hover_full.yaml's loops in hover, r50_forward_full.yaml's at
+# 15 ft/s (the hover loops lose damping there: 0.424). Every mode keeps at least +/-6 dB and
+# 45 deg at every input break, nominal and at the 64 corners (hover: +/-11.3 dB, 59.2 deg;
+# forward: +/-8.45 dB, 50.8 deg), a multi-loop input disk margin of at least 0.86 and a least
+# damping of at least 0.45 (corners 0.44): `cdmgen verify` checks every mode's requirements.
 #
 # APPROXIMATION, as r50_forward_full.yaml: the forward-flight condition is the hover
-# derivatives plus the kinematic coupling of the trim speed (R50_MODEL.md); the
-# per-axis subsystems contain neither coupling term, so the hover and forward designs are
-# equal and the modes differ in their operating point (the trim offsets) and in the plant
-# verify flies them on.
+# derivatives plus the kinematic coupling of the trim speed (R50_MODEL.md).
 name: r50_mission
 conditions:
   hover:
     plant: {builtin: r50, condition: hover, subsystem: full}
     design:
-      loops:
+      loops:                        # r50_hover_full.yaml's four loops
         - &lon_theta
           input: d_lon
           subsystem: [u, q, theta, a, c]
           outputs: [u, theta]
           reference: u              # forward velocity command u_ref [ft/s]
-          controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1, 2]}
-          gammas: [3, 2.5, 2, 2]
-          tau: 7
+          controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+          gammas: &lon_gammas [2.20124, 2.81083, 5.05626, 1.59147, 2.32037, 1.74964]
+          tau: &lon_tau 5.7474
           fixed: {k2: 0}            # the null direction of the matching, pinned
         - &col
           input: d_col
@@ -49,16 +54,16 @@ conditions:
           outputs: [w]
           reference: w              # heave velocity command w_ref [ft/s], positive down
           controller: {ac_degree: 0, ac_fixed_factor: [1, 0], bc_degree: [1]}
-          gammas: [2.5]
-          tau: 1
+          gammas: [1.91748]
+          tau: 0.622691
         - &lat
           input: d_lat
           subsystem: [v, p, phi, b, d]
           outputs: [v, phi]
           reference: v              # lateral velocity command v_ref [ft/s]
-          controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 2]}
-          gammas: [2.5, 3, 2.5, 2, 2]
-          tau: 6
+          controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+          gammas: [3.61477, 2.81809, 2.34263, 2.22246, 1.83013, 1.51194]
+          tau: 5.27122
           fixed: {k2: 0}            # the null direction of the matching, pinned
         - &ped
           input: d_ped
@@ -66,13 +71,47 @@ conditions:
           outputs: [r]
           reference: r              # yaw rate command r_ref [rad/s]
           controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1]}
-          gammas: [4, 2]
-          tau: 0.3
+          gammas: [1.80189, 3.00381]
+          tau: 0.505797
   forward:
     # hover derivatives plus the kinematic coupling of u0 = 15 ft/s (the APPROXIMATION above)
     plant: {builtin: r50, condition: hover, subsystem: full, trim: {u0: 15}}
     design:
-      loops: [*lon_theta, *col, *lat, *ped]
+      loops:                        # r50_forward_full.yaml's four loops
+        - &lon_theta_f
+          input: d_lon
+          subsystem: [u, q, theta, a, c]
+          outputs: [u, theta]
+          reference: u
+          controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+          gammas: &lon_gammas_f [1.51377, 2.72651, 2.7637, 1.92482, 1.89477, 1.60883]
+          tau: &lon_tau_f 2.78057
+          fixed: {k2: 0}
+        - &col_f
+          input: d_col
+          subsystem: [w]
+          outputs: [w]
+          reference: w
+          controller: {ac_degree: 0, ac_fixed_factor: [1, 0], bc_degree: [1]}
+          gammas: [2.4417]
+          tau: 0.382483
+        - &lat_f
+          input: d_lat
+          subsystem: [v, p, phi, b, d]
+          outputs: [v, phi]
+          reference: v
+          controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 3]}
+          gammas: [3.11603, 2.91345, 3.0788, 1.68074, 2.48657, 1.69245]
+          tau: 5.75062
+          fixed: {k2: 0}
+        - &ped_f
+          input: d_ped
+          subsystem: [r, r_fb]
+          outputs: [r]
+          reference: r
+          controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1]}
+          gammas: [3.73066, 1.95226]
+          tau: 0.671349
 supervisor:
   modes:
     - {name: hover, condition: hover}
@@ -80,17 +119,21 @@ supervisor:
     - name: hover_q
       condition: hover
       design:
-        loops: [&lon_q
-                 {input: d_lon, subsystem: [u, q, theta, a, c],
-                  outputs: [u, q],            # pitch rate in place of theta
-                  reference: u,
-                  controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1, 1]},
-                  gammas: [3, 2.5, 2, 2], tau: 7},
+        loops: [{input: d_lon, subsystem: [u, q, theta, a, c],
+                 outputs: [u, q],            # pitch rate in place of theta
+                 reference: u,
+                 controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 2]},
+                 gammas: *lon_gammas, tau: *lon_tau},
                 *col, *lat, *ped]
     - name: forward_q
       condition: forward
       design:
-        loops: [*lon_q, *col, *lat, *ped]
+        loops: [{input: d_lon, subsystem: [u, q, theta, a, c],
+                 outputs: [u, q],
+                 reference: u,
+                 controller: {ac_degree: 2, ac_fixed_factor: [1, 0], bc_degree: [1, 2]},
+                 gammas: *lon_gammas_f, tau: *lon_tau_f},
+                *col_f, *lat_f, *ped_f]
   initial: hover
   safe: hover
   transitions:
@@ -133,3 +176,14 @@ verify:
   expected: {stuck: diverges, saturation: diverges}
   perturbations: {Mu: 0.3, Lv: 0.3, Yv: 0.3}
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}
+requirements:
+  # every mode: issue 17's goal for the bundled vehicle, MIL-F-9490D's +/-6 dB and 45 deg
+  # at every input break, a multi-loop input disk margin and a least damping, sampled at
+  # 100 Hz
+  least_damping: 0.45           # the sampled-data closed loop, nominal
+  gain_margin_db: 6             # +/-6 dB at every input break, every other loop closed
+  phase_margin_deg: 45          # at every input break
+  disk_margin: 0.75             # multi-loop input disk margin (guaranteed bound), nominal
+  corners:                      # the 64 corners of verify.coupled_perturbations
+    least_damping: 0.40
+    disk_margin: null           # nominal only (the corners' figure is reported)

@@ -69,4 +69,6 @@ class Objective:
         """The ranking key of the point ``(x, structure)``."""
         x, struct = item
         point = self.problem.space.decode(x, struct)
-        return self.key_of(self.figures(point))
+        # a candidate far from any design overflows here and there: it ranks, it is not news
+        with np.errstate(all="ignore"):
+            return self.key_of(self.figures(point))
