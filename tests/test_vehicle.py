@@ -1,11 +1,16 @@
 """The four-axis controllers on the coupled 13-state R-50, checked independently of cdmgen.
 
-The acceptance figures of issue 10 are recomputed here without cdmgen's model or loop code:
-the 13-state model is assembled from the data file's numbers by this file's own reading of the
-equations (R50_MODEL.md), discretised with scipy's matrix exponential (ZOH), and closed with
-the discrete controller exactly as ``manifest.json`` gives it (``A, B, C, D`` over
-``[ref; meas]``). Stable with a least damping of at least 0.4 at the sample rate, nominal and
-on all 64 corners of +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr.
+The acceptance figures of issues 10 and 17 are recomputed here without cdmgen's model or loop
+code: the 13-state model is assembled from the data file's numbers by this file's own reading
+of the equations (R50_MODEL.md), discretised with scipy's matrix exponential (ZOH), and closed
+with the discrete controller exactly as ``manifest.json`` gives it (``A, B, C, D`` over
+``[ref; meas]``). For r50_hover_full, r50_forward_full and every mode of r50_mission, nominal
+and on all 64 corners of +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr: stable with a least damping of
+at least 0.45 (0.40 at the corners) at the sample rate, and at every plant input, broken with
+every other loop closed, stable for every gain within +/-6 dB and every phase within
++/-45 deg (the closed loop's eigenvalues with that factor on the input, on a 1 dB / 5 deg
+grid); at the nominal plant, stable for diagonal disk perturbations of the four inputs at
+once up to alpha = 0.75 (the multi-loop disk margin, sampled).
 """
 
 from __future__ import annotations
@@ -73,8 +78,13 @@ def r50_13(p: dict[str, float], u0: float = 0.0) -> tuple[np.ndarray, np.ndarray
     return a, b
 
 
-def sampled_loop(man: dict, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Eigenvalues of the manifest's discrete controller around the ZOH-sampled model."""
+def sampled_loop(man: dict, a: np.ndarray, b: np.ndarray,
+                 factors: np.ndarray | None = None) -> np.ndarray:
+    """Eigenvalues of the manifest's discrete controller around the ZOH-sampled model.
+
+    ``factors``: optional complex factors on the commands, shape (k, m): the eigenvalues of
+    each of the k loops with ``diag(factors[i])`` between the controller and the plant.
+    """
     t = man["sample_time"]
     d = man["discrete"]
     ak, bk, ck, dk = (np.array(d[k], dtype=float) for k in ("A", "B", "C", "D"))
@@ -86,8 +96,14 @@ def sampled_loop(man: dict, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ad, bd = e[:n, :n], e[:n, n:]
     cy = np.eye(n)[meas]
     by, dy = bk[:, nr:], dk[:, nr:]
-    closed = np.block([[ad + bd @ dy @ cy, bd @ ck], [by @ cy, ak]])
-    return np.linalg.eigvals(closed)
+    if factors is None:
+        closed = np.block([[ad + bd @ dy @ cy, bd @ ck], [by @ cy, ak]])
+        return np.linalg.eigvals(closed)
+    f = np.asarray(factors, dtype=complex)
+    bdf = bd[None] * f[:, None, :]                                  # (k, n, m)
+    top = np.concatenate([ad + bdf @ (dy @ cy), bdf @ ck], axis=2)
+    bot = np.broadcast_to(np.hstack([by @ cy, ak]), (len(f), *np.hstack([by @ cy, ak]).shape))
+    return np.linalg.eigvals(np.concatenate([top, bot], axis=1))
 
 
 def least_damping(z: np.ndarray, t: float) -> float:
@@ -106,18 +122,69 @@ def corners() -> list[dict[str, float]]:
     return out
 
 
-def check_vehicle(name: str, u0: float) -> tuple[float, float]:
-    """Least sampled damping, nominal and over the 64 corners, of a generated controller."""
+def manifest(name: str, mode: str | None = None) -> dict:
+    """A generated controller's manifest (a supervisor mode's: its controller's part)."""
     man = json.loads((ROOT / "generated" / name / "manifest.json").read_text())
+    if mode is None:
+        return man
+    mc = man["mode_controllers"][mode]
+    return {"sample_time": man["sample_time"], "discrete": mc["discrete"],
+            "signals": {**mc["signals"], "cmd": man["signals"]["cmd"]}}
+
+
+GAINS_DB = np.arange(-6.0, 6.01, 1.0)      # the gain factors on one input [dB]
+PHASES_DEG = np.arange(-45.0, 45.01, 5.0)  # the phase factors on one input [deg]
+
+
+def break_factors(m: int) -> np.ndarray:
+    """Every gain and phase factor on each of ``m`` inputs alone, shape (k, m)."""
+    one = np.concatenate([10 ** (GAINS_DB / 20), np.exp(1j * np.radians(PHASES_DEG))])
+    out = np.ones((m * len(one), m), dtype=complex)
+    for i in range(m):
+        out[i * len(one):(i + 1) * len(one), i] = one
+    return out
+
+
+def disk_factors(alpha: float, m: int, draws: int, seed: int) -> np.ndarray:
+    """Diagonal disk perturbations ``(1 + d/2) / (1 - d/2)``, |d_i| <= alpha: every
+    combination of d_i in {+alpha, -alpha, +j alpha, -j alpha} and random ones inside."""
+    pts = np.array([alpha, -alpha, 1j * alpha, -1j * alpha])
+    grid = np.array(list(itertools.product(pts, repeat=m)))
+    rng = np.random.default_rng(seed)
+    rand = alpha * np.sqrt(rng.random((draws, m))) * np.exp(2j * np.pi * rng.random((draws,
+                                                                                        m)))
+    d = np.concatenate([grid, rand])
+    return (1 + d / 2) / (1 - d / 2)
+
+
+def check_vehicle(name: str, u0: float, mode: str | None = None,
+                  margins: bool = False) -> tuple[float, float]:
+    """Least sampled damping, nominal and over the 64 corners, of a generated controller;
+    with ``margins``, every input break keeps +/-6 dB and 45 deg on every plant and the
+    nominal plant takes the four inputs' disk perturbations of alpha = 0.75."""
+    man = manifest(name, mode)
     assert man["signals"]["cmd"] == ["d_lon", "d_col", "d_lat", "d_ped"]
     t = man["sample_time"]
     nominal = sampled_loop(man, *r50_13(dict(DATA["hover"]), u0))
     assert np.max(np.abs(nominal)) < 1.0
     worst = 1.0
-    for p in corners():
-        z = sampled_loop(man, *r50_13(p, u0))
+    brk = break_factors(4)
+    for p in [dict(DATA["hover"]), *corners()]:
+        model = r50_13(p, u0)
+        z = sampled_loop(man, *model)
         assert np.max(np.abs(z)) < 1.0, f"unstable corner {p}"
-        worst = min(worst, least_damping(z, t))
+        if p is not DATA["hover"] and p != DATA["hover"]:
+            worst = min(worst, least_damping(z, t))
+        if margins:
+            rho = np.max(np.abs(sampled_loop(man, *model, brk)), axis=1)
+            bad = np.flatnonzero(rho >= 1.0)
+            assert bad.size == 0, (f"{name} {mode or ''}: unstable with the factor "
+                                   f"{brk[bad[0]]} on the inputs")
+    if margins:
+        rho = np.max(np.abs(sampled_loop(man, *r50_13(dict(DATA["hover"]), u0),
+                                         disk_factors(0.75, 4, 200, 17))), axis=1)
+        assert np.all(rho < 1.0), f"{name} {mode or ''}: a disk perturbation of 0.75 " \
+                                  "destabilizes"
     return least_damping(nominal, t), worst
 
 
@@ -135,9 +202,9 @@ def test_the_independent_model_is_cdmgens() -> None:
 
 
 def test_hover_full_on_the_coupled_model_and_its_64_corners() -> None:
-    nominal, worst = check_vehicle("r50_hover_full", 0.0)
-    assert nominal >= 0.4
-    assert worst >= 0.4
+    nominal, worst = check_vehicle("r50_hover_full", 0.0, margins=True)
+    assert nominal >= 0.45
+    assert worst >= 0.40
 
 
 def test_the_single_axis_loops_do_not_fly_the_coupled_vehicle() -> None:
@@ -176,9 +243,33 @@ def test_the_single_axis_loops_do_not_fly_the_coupled_vehicle() -> None:
 def test_forward_flight_on_its_coupled_model_and_its_64_corners() -> None:
     """The bundled forward-flight condition: hover derivatives plus the kinematic coupling
     of u0 = 15 ft/s (this file's model adds -u0 r to v' and +u0 q to w')."""
-    nominal, worst = check_vehicle("r50_forward_full", 15.0)
-    assert nominal >= 0.4
-    assert worst >= 0.4
+    nominal, worst = check_vehicle("r50_forward_full", 15.0, margins=True)
+    assert nominal >= 0.45
+    assert worst >= 0.40
+
+
+@pytest.mark.parametrize("mode, u0", [("hover", 0.0), ("forward", 15.0), ("hover_q", 0.0),
+                                      ("forward_q", 15.0)])
+def test_every_mission_mode_keeps_its_margins_on_its_coupled_model(mode: str, u0: float
+                                                                   ) -> None:
+    """The q modes measure q in place of theta (this file's model has q as a state)."""
+    nominal, worst = check_vehicle("r50_mission", u0, mode=mode, margins=True)
+    assert nominal >= 0.45
+    assert worst >= 0.40
+
+
+def test_the_margin_check_can_fail() -> None:
+    """The same checks flag the fragile design of before issue 17 (bench's start config):
+    its d_lon input goes unstable within +6 dB."""
+    from cdmgen.build import build
+    from cdmgen.config.core import load_config
+
+    man = build(load_config(ROOT / "bench" / "r50_hover_full_start.yaml")).manifest
+    a, b = r50_13(dict(DATA["hover"]))
+    rho = np.max(np.abs(sampled_loop(man, a, b, break_factors(4))), axis=1)
+    assert np.any(rho >= 1.0)
+    rho = np.max(np.abs(sampled_loop(man, a, b, disk_factors(0.75, 4, 50, 17))), axis=1)
+    assert np.any(rho >= 1.0)
 
 
 def test_the_lqr_beside_it_is_stable_on_the_coupled_model_and_its_corners() -> None:
