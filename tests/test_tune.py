@@ -332,3 +332,43 @@ def test_edits_keep_comments_and_add_missing_keys() -> None:
     assert edit.number(7.0) == "7" and edit.number(0.000123456789) == "0.000123457"
     assert edit.number(1.5e-7) == "1.5e-07" and edit.number(2e-7) == "2.0e-07"
     assert yaml.safe_load(edit.number(2e-7)) == 2e-7   # a float for YAML 1.1 too
+
+
+def test_pinned_coefficients_are_knobs_within_their_bounds_and_follow_the_degrees() -> None:
+    """A SIMO loop with ``k2`` (the constant of the second row) pinned and freed within
+    [0, 0.5]: the cube maps it between its bounds; with the first row one degree higher the
+    same coefficient is named ``k3`` and the tuned text says so."""
+    from cdmgen.plant.core import build as build_plant
+    from cdmgen.tune.fast import Degrees
+    from cdmgen.tune.run import _edits
+    from cdmgen.tune.space import Space
+
+    text = """name: simo
+plant:
+  transfer_function: {num_rows: [[1], [1, 0]], den: [1, 3, 3, 1], outputs: [y, dy]}
+design:
+  outputs: [y, dy]
+  controller: {ac_degree: 1, ac_fixed_factor: [1, 0], bc_degree: [1, 1]}
+  gammas: [2.5, 2, 2]
+  tau: 2
+  fixed: {k2: 0.1}   # pinned
+tune:
+  loops:
+    u: {bc_degree: [[1, 2], [1, 1]], fixed: {k2: [0, 0.5]}}
+"""
+    cfg = loads_config(text, "simo.yaml")
+    space = Space(cfg, build_plant(cfg.plant), None)
+    (ls,) = space.loops
+    assert ls.choices == (Degrees(1, (1, 1)), Degrees(1, (2, 1)))
+    x0, s0 = space.encode(space.start())
+    assert s0 == (0,) and x0[-1] == pytest.approx(0.2)   # 0.1 in [0, 0.5]
+    x = x0.copy()
+    x[-1] = 1.0
+    (lp,) = space.decode(x, (1,))
+    assert lp.degrees == Degrees(1, (2, 1)) and lp.fixed == (("k3", 0.5),)
+    assert len(lp.gammas) == 4   # one more unknown (k2 of row 0), one more gamma
+    edits, changes = _edits(space, (lp,))
+    out = edit.apply(text, edits)
+    new = loads_config(out, "simo.yaml").design
+    assert new.fixed == (("k3", 0.5),) and new.controller.bc_degree == (2, 1)
+    assert "# pinned" in out and any("fixed" in c for c in changes)

@@ -1,9 +1,10 @@
-"""The tuning problem of one configuration: its knobs, its plants and the figures of a point.
+"""The tuning problem of one configuration: its knobs, its plants, the controller of a point.
 
 :class:`Problem` samples the plant and every perturbation corner once
 (:func:`cdmgen.tune.fast.sample_plants`), and for a point of the knob space
-(:class:`cdmgen.tune.space.Space`) solves the loops, discretises them as the configuration
-does and returns every figure (:class:`cdmgen.tune.fast.Figures`).
+(:class:`cdmgen.tune.space.Space`) solves the loops and discretises them as the configuration
+does (:meth:`Problem.controller`); :class:`cdmgen.tune.objective.Objective` measures and
+ranks it (:func:`cdmgen.tune.fast.evaluate`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from ..config.core import Config
 from ..design.types import Design
 from ..plant import batch
 from ..plant.core import Plant
-from .fast import Array, Figures, assemble, discretize, evaluate, sample_plants
+from .fast import Array, assemble, discretize, sample_plants
 from .space import LoopPoint, Space
 
 
@@ -105,17 +106,3 @@ class Problem:
         except (ValueError, np.linalg.LinAlgError):
             return None
         return assemble(blocks, self.columns, len(self.meas))
-
-    def figures(self, point: Sequence[LoopPoint]) -> Figures | None:
-        """Every figure of a point, nominal and at each corner.
-
-        None when the point does not design (a matching that fails, an improper
-        controller).
-        """
-        ctl = self.controller(point)
-        if ctl is None or not all(np.all(np.isfinite(m)) for m in ctl):
-            return None
-        try:
-            return evaluate(self.plants, ctl)
-        except np.linalg.LinAlgError:
-            return None

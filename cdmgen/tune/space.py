@@ -14,7 +14,6 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from fractions import Fraction
 
 import numpy as np
 
@@ -411,8 +410,3 @@ def _close(closed: tuple[Array, Array, Array, Array], plant: Plant, ls: LoopSpac
     bot = np.hstack([bk @ cm, ak])
     return (np.vstack([top, bot]), np.vstack([b, np.zeros((nk, b.shape[1]))]),
             np.hstack([c, np.zeros((c.shape[0], nk))]), d) if n >= 0 else closed
-
-
-def fraction(x: float) -> Fraction:
-    """A float as the exact value the configuration's text gives it."""
-    return Fraction(repr(x))
