@@ -289,7 +289,7 @@ class Outcome:
             short = f", short by {-r.by:.3g}{UNITS[q.key]}" if r.by is not None else ""
             out.append(f"{prefix}requirement {q.key} not met at {r.where}: "
                        f"{WHAT[q.key]} {r.figure_text}, required {q.text}{short} "
-                       f"({self.loop} loop, {at}; {q.source})")
+                       f"({self.loop.split(' (')[0]} loop, {at}; {q.source})")
         return out
 
     def table(self, indent: str = "  ") -> list[str]:
@@ -306,7 +306,7 @@ class Outcome:
             if r.by is not None:
                 verdict += (f" by {r.by:.3g}{UNITS[q.key]}" if r.met else
                             f", short by {-r.by:.3g}{UNITS[q.key]}")
-            if r.corner:
+            if r.corner and r.by is not None:
                 verdict += f" (at {r.corner})"
             lines.append(f"{indent}  {q.key:<17} {q.scope:<8} {r.where:<20} {q.text:<16} "
                          f"{r.figure_text:<18} {verdict}")
