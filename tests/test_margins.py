@@ -38,8 +38,18 @@ PHASE_DEG = 1.5
 
 @cache
 def vehicle(name: str, u0: float = 0.0) -> dict[str, Any]:
-    """The manifest, the test's ZOH plant and controller, python-control's series K P."""
-    man = json.loads((ROOT / "generated" / name / "manifest.json").read_text())
+    """The manifest, the test's ZOH plant and controller, python-control's series K P.
+
+    ``name``: a bundled example (its generated manifest) or ``fragile_vehicle``
+    (tests/cases/fragile_vehicle.yaml, the four-axis design of before issue 17, built here).
+    """
+    if name == "fragile_vehicle":
+        from cdmgen.build import build
+        from cdmgen.config.core import load_config
+
+        man = build(load_config(ROOT / "tests" / "cases" / "fragile_vehicle.yaml")).manifest
+    else:
+        man = json.loads((ROOT / "generated" / name / "manifest.json").read_text())
     t = man["sample_time"]
     d = man["discrete"]
     ak, bk, ck, dk = (np.array(d[k], dtype=float) for k in ("A", "B", "C", "D"))
@@ -148,8 +158,9 @@ def test_loop_at_a_time_equals_an_independent_computation(name: str, side: str) 
 
 
 def test_the_issue_figures_of_todays_four_axis_vehicle() -> None:
-    """Issue 17's independently measured figures (ZOH at 100 Hz), to their printed digits."""
-    m = vehicle("r50_hover_full")["man"]["sampled_data"]["margins"]
+    """Issue 17's independently measured figures (ZOH at 100 Hz), to their printed digits,
+    on the four-axis design the issue measured (before its re-design)."""
+    m = vehicle("fragile_vehicle")["man"]["sampled_data"]["margins"]
     lon, lat, ped, col = (m["inputs"][k] for k in ("d_lon", "d_lat", "d_ped", "d_col"))
     assert lon["gain_db"][0] == pytest.approx(-5.8, abs=0.06)
     assert lon["gain_db"][1] == pytest.approx(1.5, abs=0.06)

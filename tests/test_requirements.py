@@ -122,13 +122,18 @@ def test_a_fragile_design_is_flagged(tmp_path: Path) -> None:
     text = v.text()
     assert "requirements on the sampled-data" in text and "(8 of 16 met)" in text
     assert text.rstrip().endswith("result: FAIL")
-    # the bundled examples carry the interim block, and meet it
+    # the bundled four-axis examples, re-designed (issue 17): no interim block, and they meet
+    # at least MIL-F-9490D's +/-6 dB and 45 deg, nominal and at the corners
     for name in ("r50_hover_full", "r50_forward_full"):
         text = (EXAMPLES / f"{name}.yaml").read_text()
-        assert "INTERIM: this design does not meet MIL-F-9490D (+/-6 dB, 45 deg); issue 17's " \
-               "re-design\n  # replaces this block" in text
+        assert "INTERIM" not in text
         m = json.loads((ROOT / "generated" / name / "manifest.json").read_text())
         assert m["requirements"]["met"] is True
+        asked = {(q["key"], q["scope"]): q["value"] for q in m["requirements"]["requirements"]}
+        assert asked[("gain_margin_db", "nominal")] == [-6, 6]
+        assert asked[("gain_margin_db", "corners")] == [-6, 6]
+        assert asked[("phase_margin_deg", "nominal")] == 45
+        assert asked[("phase_margin_deg", "corners")] == 45
 
 
 BAD = [
