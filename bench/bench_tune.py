@@ -47,15 +47,20 @@ def main() -> int:
     a = p.parse_args()
     cfg = load_config(a.config)
     load0 = os.getloadavg()
+    c0 = os.times()
     t0 = time.perf_counter()
     res = tune(cfg, seed=a.seed, max_evals=a.max_evals)
     wall = time.perf_counter() - t0
+    c1 = os.times()
+    cpu = (c1.user + c1.system + c1.children_user + c1.children_system
+           - c0.user - c0.system - c0.children_user - c0.children_system)
     load1 = os.getloadavg()
     print(res.table())
     print(f"{'every requirement met' if res.met else 'MISSED'}; worst margin ratio "
           f"{res.worst_ratio:.3f}; {res.evaluations} evaluations, seed {res.seed}")
-    print(f"cdmgen tune: {wall:.1f} s wall (target <= 120 s); load average "
-          f"{load0[0]:.2f} before, {load1[0]:.2f} after ({os.cpu_count()} CPUs)")
+    print(f"cdmgen tune: {wall:.1f} s wall (target <= 120 s), {cpu:.1f} s CPU in this process "
+          f"and its workers; load average {load0[0]:.2f} before, {load1[0]:.2f} after "
+          f"({os.cpu_count()} CPUs)")
     # one float evaluation against one exact design and build, in this run
     plant = build_plant(cfg.plant)
     t1 = time.perf_counter()

@@ -339,7 +339,7 @@ def test_pinned_coefficients_are_knobs_within_their_bounds_and_follow_the_degree
     [0, 0.5]: the cube maps it between its bounds; with the first row one degree higher the
     same coefficient is named ``k3`` and the tuned text says so."""
     from cdmgen.plant.core import build as build_plant
-    from cdmgen.tune.fast import Degrees
+    from cdmgen.tune.matching import Degrees
     from cdmgen.tune.run import _edits
     from cdmgen.tune.space import Space
 

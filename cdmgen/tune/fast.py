@@ -1,17 +1,17 @@
 """A candidate CDM design evaluated in floating point: the tuner's fast path.
 
 One candidate is a set of knobs for every loop (gammas, tau, pinned ``fixed`` values, the
-controller degrees). :func:`solve_loop` is the CDM matching of
-:mod:`cdmgen.design.diophantine` in float64 (the same unknowns, the same lowest matched
-powers, the same scaled-condition guard); :class:`Evaluator` closes the loops on the
-sampled-data plant as ``cdmgen build`` and ``verify`` do (the ZOH-sampled plant, the
-controller discretised by the config's method, the optional one-frame delay), nominal and at
-every perturbation corner at once, and measures on one frequency grid:
+controller degrees); :mod:`cdmgen.tune.matching` solves each loop's CDM matching in float64.
+Here the loops are discretised as the configuration says (:func:`discretize`, as
+:mod:`cdmgen.codegen.discretize` does) and closed on the sampled-data plant as ``cdmgen
+build`` and ``verify`` close them (the ZOH-sampled plant, the optional one-frame delay),
+nominal and at every perturbation corner at once, and measured on one frequency grid
+(:func:`evaluate`):
 
 - the margins at each plant input broken with every other loop closed (loop at a time): the
   stable gain interval, the phase margin, the delay margin and the balanced disk margin,
 - the multi-loop input disk margin, ``1 / max_w mu(S - I/2)`` with the D-scaled upper bound
-  of mu (Osborne balancing): a guaranteed (conservative) figure,
+  of mu (:func:`cdmgen.tune.small.mu_upper`): a guaranteed (conservative) figure,
 - the least damping of the sampled loop's poles (eigenvalues, exact up to rounding).
 
 Nothing here is the answer the user gets: the winner is designed again exactly
@@ -20,214 +20,19 @@ Nothing here is the answer the user gets: the winner is designed again exactly
 
 from __future__ import annotations
 
-import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-Array = NDArray[Any]    # float64 arrays (shapes in the docstrings)
-CArray = NDArray[Any]   # complex128 arrays
+from .matching import Array, CArray, trim
+from .small import inv_diagonal, inv_small, mu_upper
 
-COND_LIMIT = 1e10   # scaled condition above which the float solve is refused (exact: 1e12)
 N_FREQ = 480        # frequency grid points, log-spaced up to the Nyquist frequency
 W_MIN = 1e-4        # lowest grid frequency [rad/s]
-
-
-# --------------------------------------------------------------------------- the matching
-
-
-@dataclass(frozen=True)
-class Degrees:
-    """The controller degrees of one loop.
-
-    Attributes
-    ----------
-    nc : int
-        Degree of the free part of Ac.
-    mc : tuple of int
-        Degree of the free part of each Bc row.
-    """
-
-    nc: int
-    mc: tuple[int, ...]
-
-    def names(self) -> list[tuple[str, int | None, int]]:
-        """``(name, row, power)`` of every coefficient: l's ascending, then k's by row."""
-        out: list[tuple[str, int | None, int]] = [(f"l{i}", None, i)
-                                                  for i in range(self.nc + 1)]
-        k = 0
-        for j, m in enumerate(self.mc):
-            for i in range(m + 1):
-                out.append((f"k{k}", j, i))
-                k += 1
-        return out
-
-    def name_of(self, row: int | None, power: int) -> str | None:
-        """The name of the coefficient at ``(row, power)``, None when there is none."""
-        for name, r, p in self.names():
-            if r == row and p == power:
-                return name
-        return None
-
-    def where(self, name: str) -> tuple[int | None, int] | None:
-        """``(row, power)`` of a named coefficient, None when the structure has none."""
-        for n, r, p in self.names():
-            if n == name:
-                return r, p
-        return None
-
-
-def n_unknowns(deg: Degrees, n_fixed: int) -> int:
-    """Unknowns of the matching (lambda excluded).
-
-    All coefficients less the normalised one and the fixed ones.
-    """
-    return len(deg.names()) - 1 - n_fixed
-
-
-def gammas_needed(deg: Degrees, n_fixed: int) -> int:
-    """How many stability indices the matching uses (gamma_1..gamma_k), at least one."""
-    return max(n_unknowns(deg, n_fixed) - 1, 1)
-
-
-def target(gammas: Sequence[float], tau: float, n: int) -> Array:
-    """Ascending CDM target coefficients ``c_0..c_n`` (NaN beyond the gammas)."""
-    out = np.full(n + 1, np.nan)
-    for i in range(n + 1):
-        if i == 0:
-            out[i] = 1.0
-        elif i == 1:
-            out[i] = tau
-        elif i - 1 <= len(gammas):
-            lg = i * math.log(tau) - sum(j * math.log(gammas[i - j - 1]) for j in range(1, i))
-            out[i] = math.exp(lg)
-    return out
-
-
-def _asc(p: Array, n: int) -> Array:
-    """Descending coefficients to an ascending vector of length n + 1."""
-    out = np.zeros(n + 1)
-    r = np.asarray(p, dtype=float)[::-1]
-    out[:len(r)] = r
-    return out
-
-
-@dataclass(frozen=True)
-class LoopPlant:
-    """The polynomials one loop is matched on, and its fixed structure.
-
-    Attributes
-    ----------
-    ap : ndarray
-        Plant denominator (descending), the modes no controller moves divided out.
-    bp : tuple of ndarray
-        Plant numerators, one per measured output.
-    ac_fixed : ndarray
-        Fixed factor of Ac.
-    bc_fixed : tuple of ndarray
-        Fixed factor of each Bc row.
-    normalize : str
-        ``l0`` or ``leading``.
-    """
-
-    ap: Array
-    bp: tuple[Array, ...]
-    ac_fixed: Array
-    bc_fixed: tuple[Array, ...]
-    normalize: str
-
-
-def solve_loop(lp: LoopPlant, deg: Degrees, fixed: dict[str, float],
-               gammas: Sequence[float], tau: float,
-               target_coeffs: Sequence[float] | None = None
-               ) -> tuple[Array, tuple[Array, ...]] | None:
-    """The CDM matching of one loop in float64: Ac and the Bc rows, or None.
-
-    Parameters
-    ----------
-    lp : LoopPlant
-        The loop's polynomials.
-    deg : Degrees
-        Controller degrees.
-    fixed : dict
-        Pinned coefficients by name.
-    gammas : sequence of float
-        gamma_1, gamma_2, ... (ascending).
-    tau : float
-        Equivalent time constant [s].
-    target_coeffs : sequence of float, optional
-        An explicit target (descending, ``design.target``) in place of gammas and tau.
-
-    Returns
-    -------
-    (ndarray, tuple of ndarray) or None
-        ``Ac`` and ``Bc_j`` (descending); None when the default selection of matched powers
-        is singular or ill-conditioned (the exact solve would pick another one), lambda
-        vanishes, or the target is too short.
-    """
-    names = deg.names()
-    basis: list[Array] = []
-    base_ac = np.polymul(lp.ac_fixed, lp.ap)
-    for _name, row, power in names:
-        base = base_ac if row is None else np.polymul(lp.bc_fixed[row], lp.bp[row])
-        basis.append(np.concatenate([base, np.zeros(power)]))
-    n = max(len(_trim(b)) - 1 for b in basis)
-    norm = "l0" if lp.normalize == "l0" else f"l{deg.nc}"
-    known = {norm: 1.0, **fixed}
-    p0 = np.zeros(n + 1)
-    cols = []
-    unknown_names = []
-    for (name, _r, _p), b in zip(names, basis, strict=True):
-        asc = _asc(b, n)
-        if name in known:
-            p0 += known[name] * asc
-        else:
-            cols.append(asc)
-            unknown_names.append(name)
-    rows = len(cols) + 1
-    if rows > n + 1:
-        return None
-    if target_coeffs is not None:
-        t_asc = _asc(np.asarray(target_coeffs, dtype=float), n)
-        t_asc = t_asc / t_asc[0]
-        t_asc[len(target_coeffs):] = np.nan
-        scale_tau = t_asc[1] if n >= 1 and t_asc[1] > 0 else 1.0
-    else:
-        t_asc = target(gammas, tau, n)
-        scale_tau = tau
-    if np.any(~np.isfinite(t_asc[:rows])):
-        return None
-    mat = np.column_stack([*(c[:rows] for c in cols), -t_asc[:rows]]) if cols else \
-        (-t_asc[:rows])[:, None]
-    with np.errstate(all="ignore"):
-        sc = mat * (scale_tau ** -np.arange(rows, dtype=float))[:, None]
-        sc = sc / np.maximum(np.max(np.abs(sc), axis=1, keepdims=True), 1e-300)
-        sc = sc / np.maximum(np.max(np.abs(sc), axis=0, keepdims=True), 1e-300)
-        if not np.all(np.isfinite(sc)):
-            return None
-        sv = np.linalg.svd(sc, compute_uv=False)
-    if sv[-1] == 0 or sv[0] / sv[-1] > COND_LIMIT:
-        return None
-    x = np.linalg.solve(mat, -p0[:rows])
-    if not np.all(np.isfinite(x)) or x[-1] == 0:
-        return None
-    values = dict(known)
-    values.update(zip(unknown_names, x[:-1], strict=True))
-    ac_free = np.zeros(deg.nc + 1)
-    bc_free = [np.zeros(m + 1) for m in deg.mc]
-    for name, row, power in names:
-        if row is None:
-            ac_free[deg.nc - power] = values[name]
-        else:
-            bc_free[row][deg.mc[row] - power] = values[name]
-    ac = np.polymul(lp.ac_fixed, ac_free)
-    bc = tuple(np.polymul(f, b) for f, b in zip(lp.bc_fixed, bc_free, strict=True))
-    return ac, bc
 
 
 # --------------------------------------------------------------------------- discretisation
@@ -235,7 +40,7 @@ def solve_loop(lp: LoopPlant, deg: Degrees, fixed: dict[str, float],
 
 def observer(den: Array, nums: Sequence[Array]) -> tuple[Array, Array, Array, Array]:
     """Observer-canonical realization of ``sum_j nums[j] / den * v_j`` (float, one output)."""
-    d = _trim(np.asarray(den, dtype=float))
+    d = trim(np.asarray(den, dtype=float))
     n = len(d) - 1
     dm = d / d[0]
     a = np.zeros((n, n))
@@ -246,7 +51,7 @@ def observer(den: Array, nums: Sequence[Array]) -> tuple[Array, Array, Array, Ar
     dd = np.zeros((1, len(nums)))
     for j, num in enumerate(nums):
         nm = np.zeros(n + 1)
-        r = _trim(np.asarray(num, dtype=float)) / d[0]
+        r = trim(np.asarray(num, dtype=float)) / d[0]
         if len(r) > n + 1:
             raise ValueError("improper controller")
         nm[n + 1 - len(r):] = r
@@ -256,12 +61,6 @@ def observer(den: Array, nums: Sequence[Array]) -> tuple[Array, Array, Array, Ar
     if n:
         c[0, 0] = 1.0
     return a, b, c, dd
-
-
-def _trim(p: Array) -> Array:
-    """Leading zeros removed (a zero polynomial stays one coefficient)."""
-    nz = np.flatnonzero(p)
-    return p[nz[0]:] if nz.size else p[-1:]
 
 
 def _poly_from_roots(roots: Array) -> Array:
@@ -274,7 +73,7 @@ def _poly_from_roots(roots: Array) -> Array:
 
 def _lowest_zero_power(p: Array) -> tuple[int, Array]:
     """``(k, core)`` with ``p = s^k core`` (descending; exact zeros only)."""
-    q = _trim(np.asarray(p, dtype=float))
+    q = trim(np.asarray(p, dtype=float))
     nz = np.flatnonzero(q)
     last = int(nz[-1]) if nz.size else len(q) - 1
     return len(q) - 1 - last, q[:last + 1]
@@ -288,7 +87,7 @@ def _matched(den: Array, nums: Sequence[Array], t: float
     each channel's gain matched at s = 0 (integrators and differentiators aside); realized
     in ``w = z - 1`` and shifted back.
     """
-    d = _trim(np.asarray(den, dtype=float))
+    d = trim(np.asarray(den, dtype=float))
     n = len(d) - 1
     k, dcore = _lowest_zero_power(d)
     zp = np.exp(np.roots(dcore) * t) if len(dcore) > 1 else np.zeros(0, complex)
@@ -296,7 +95,7 @@ def _matched(den: Array, nums: Sequence[Array], t: float
     den_core0 = complex(np.prod(1.0 - zp))
     nums_w = []
     for num in nums:
-        q = _trim(np.asarray(num, dtype=float))
+        q = trim(np.asarray(num, dtype=float))
         if not np.any(q):
             nums_w.append(np.zeros(1))
             continue
@@ -430,102 +229,6 @@ class Figures:
     radius: Array
 
 
-def inv_small(m: CArray) -> CArray:
-    """Inverses of a stack of small square matrices (closed forms up to 4 x 4).
-
-    numpy's batched inverse calls LAPACK once per matrix; for the tuner's thousands of 4 x 4
-    return differences the cofactor formulas, evaluated on whole arrays, are many times
-    faster (and as accurate where the loop is not near instability, where the margins it
-    gives do not matter). Larger matrices go to :func:`numpy.linalg.inv`.
-    """
-    n = m.shape[-1]
-    if n > 4:
-        return np.asarray(np.linalg.inv(m))
-    if n == 1:
-        return np.asarray(1.0 / m)
-    if n == 2:
-        p, q, r, t = m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1]
-        det2 = p * t - q * r
-        return np.asarray(np.stack([np.stack([t, -q], -1), np.stack([-r, p], -1)], -2)
-                          / det2[..., None, None])
-    if n == 3:
-        e = [[m[..., i, j] for j in range(3)] for i in range(3)]
-        cof = [[e[(j + 1) % 3][(i + 1) % 3] * e[(j + 2) % 3][(i + 2) % 3]
-                - e[(j + 1) % 3][(i + 2) % 3] * e[(j + 2) % 3][(i + 1) % 3]
-                for j in range(3)] for i in range(3)]
-        det = e[0][0] * cof[0][0] + e[0][1] * cof[1][0] + e[0][2] * cof[2][0]
-        return np.asarray(np.stack([np.stack(row, -1) for row in cof], -2)
-                          / det[..., None, None])
-    a = [[m[..., i, j] for j in range(4)] for i in range(4)]
-    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
-    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
-    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
-    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
-    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
-    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
-    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
-    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
-    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
-    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
-    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
-    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
-    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
-    b = [[a[1][1] * c5 - a[1][2] * c4 + a[1][3] * c3,
-          -a[0][1] * c5 + a[0][2] * c4 - a[0][3] * c3,
-          a[3][1] * s5 - a[3][2] * s4 + a[3][3] * s3,
-          -a[2][1] * s5 + a[2][2] * s4 - a[2][3] * s3],
-         [-a[1][0] * c5 + a[1][2] * c2 - a[1][3] * c1,
-          a[0][0] * c5 - a[0][2] * c2 + a[0][3] * c1,
-          -a[3][0] * s5 + a[3][2] * s2 - a[3][3] * s1,
-          a[2][0] * s5 - a[2][2] * s2 + a[2][3] * s1],
-         [a[1][0] * c4 - a[1][1] * c2 + a[1][3] * c0,
-          -a[0][0] * c4 + a[0][1] * c2 - a[0][3] * c0,
-          a[3][0] * s4 - a[3][1] * s2 + a[3][3] * s0,
-          -a[2][0] * s4 + a[2][1] * s2 - a[2][3] * s0],
-         [-a[1][0] * c3 + a[1][1] * c1 - a[1][2] * c0,
-          a[0][0] * c3 - a[0][1] * c1 + a[0][2] * c0,
-          -a[3][0] * s3 + a[3][1] * s1 - a[3][2] * s0,
-          a[2][0] * s3 - a[2][1] * s1 + a[2][2] * s0]]
-    return np.asarray(np.stack([np.stack(row, -1) for row in b], -2) / det[..., None, None])
-
-
-def inv_diagonal(m: CArray) -> CArray:
-    """The diagonal of the inverse of a stack of small square matrices, shape (..., n).
-
-    Each ``(M^-1)_ii`` is its principal minor over ``det M`` (closed forms up to 4 x 4, on
-    contiguous arrays of every matrix's entry); larger ones go to :func:`inv_small`.
-    """
-    n = m.shape[-1]
-    if n > 4 or n < 3:
-        return np.diagonal(inv_small(m), axis1=-2, axis2=-1)
-    t = np.ascontiguousarray(np.moveaxis(m, (-2, -1), (0, 1)))
-    a = [[t[i, j] for j in range(n)] for i in range(n)]
-    if n == 3:
-        minors = [a[1][1] * a[2][2] - a[1][2] * a[2][1], a[0][0] * a[2][2] - a[0][2] * a[2][0],
-                  a[0][0] * a[1][1] - a[0][1] * a[1][0]]
-        det = a[0][0] * minors[0] - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0]) \
-            + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
-        return np.asarray(np.stack(minors, -1) / det[..., None])
-    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
-    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
-    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
-    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
-    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
-    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
-    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
-    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
-    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
-    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
-    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
-    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
-    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
-    d = [a[1][1] * c5 - a[1][2] * c4 + a[1][3] * c3,
-         a[0][0] * c5 - a[0][2] * c2 + a[0][3] * c1,
-         a[3][0] * s4 - a[3][1] * s2 + a[3][3] * s0,
-         a[2][0] * s3 - a[2][1] * s1 + a[2][2] * s0]
-    return np.asarray(np.stack(d, -1) / det[..., None])
-
-
 def _wrap(x: Array) -> Array:
     return np.asarray((x + np.pi) % (2 * np.pi) - np.pi)
 
@@ -583,49 +286,6 @@ def loop_margins(ell: CArray, w: Array, ell_dc: CArray | None
             np.minimum.at(phase, head, pm)
             np.minimum.at(delay, head, dm)
         return 20 * np.log10(lo), 20 * np.log10(hi), np.degrees(phase), delay
-
-
-def mu_upper(m: CArray, iterations: int = 12) -> Array:
-    """An upper bound of mu (complex diagonal uncertainty) of square matrices.
-
-    ``min(sigma_max(M), sigma_max(D M D^-1))`` with D from Osborne balancing (the rows and
-    columns of ``D M D^-1`` off the diagonal balanced in Frobenius norm): every such value
-    bounds mu from above, so the margin ``1 / mu`` it gives is guaranteed.
-
-    Parameters
-    ----------
-    m : ndarray, complex
-        Shape (..., n, n).
-    iterations : int
-        Balancing sweeps.
-
-    Returns
-    -------
-    ndarray
-        Shape (...): the bound.
-    """
-    n = m.shape[-1]
-    p = np.abs(m) ** 2
-    off = ~np.eye(n, dtype=bool)
-    p = np.where(off, p, 0.0)
-    d2 = np.ones(m.shape[:-1])
-    with np.errstate(all="ignore"):
-        for _ in range(iterations):
-            q = p * d2[..., :, None] / d2[..., None, :]
-            row = q.sum(axis=-1)
-            col = q.sum(axis=-2)
-            ratio = np.where((row > 0) & (col > 0), np.sqrt(col / row), 1.0)
-            d2 = d2 * ratio
-            d2 = d2 / np.max(d2, axis=-1, keepdims=True)
-        d = np.sqrt(d2)
-        b = m * d[..., :, None] / d[..., None, :]
-    def smax(x: CArray) -> Array:
-        g = np.conj(np.swapaxes(x, -1, -2)) @ x
-        return np.sqrt(np.maximum(np.linalg.eigvalsh(g)[..., -1], 0.0))
-
-    s0 = smax(m)
-    s1 = smax(np.where(np.isfinite(b), b, m))
-    return np.minimum(s0, s1)
 
 
 @dataclass(frozen=True)
@@ -833,8 +493,3 @@ def evaluate(sp: SampledPlants, ctl: tuple[Array, Array, Array, Array],
     multi = np.where(bad, 0.0, multi)
     return Figures(stable=stable, damping=damp, gain_lo_db=lo, gain_hi_db=hi, phase_deg=ph,
                    delay_s=dl, disk=disk, multiloop=multi, radius=radius)
-
-
-def discrete_poles(poles: Sequence[complex], t: float) -> list[complex]:
-    """``e^{pT}`` of continuous poles."""
-    return [cmath.exp(p * t) for p in poles]

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .fast import Figures
+from .fast import Figures, evaluate
 from .problem import Problem
 from .score import FAILED, Requirements, Row, rank, rows
 from .space import LoopPoint
@@ -42,8 +42,6 @@ class Objective:
         ctl = self.problem.controller(point)
         if ctl is None or not all(np.all(np.isfinite(m)) for m in ctl):
             return None
-        from .fast import evaluate
-
         try:
             return evaluate(self.problem.plants, ctl, multiloop=self.multi)
         except np.linalg.LinAlgError:

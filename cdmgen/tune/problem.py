@@ -19,7 +19,8 @@ from ..config.core import Config
 from ..design.types import Design
 from ..plant import batch
 from ..plant.core import Plant
-from .fast import Array, assemble, discretize, sample_plants
+from .fast import assemble, discretize, sample_plants
+from .matching import Array
 from .space import LoopPoint, Space
 
 

@@ -25,7 +25,8 @@ from ..design.types import Design, signals
 from ..errors import DesignError
 from ..plant.core import Plant
 from ..plant.subsystem import restrict
-from .fast import Array, Degrees, LoopPlant, gammas_needed, observer, solve_loop
+from .fast import observer
+from .matching import Array, Degrees, LoopPlant, gammas_needed, solve_loop
 
 Controller = tuple[Array, tuple[Array, ...]]   # Ac and the Bc rows (descending, float)
 
