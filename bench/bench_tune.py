@@ -47,20 +47,15 @@ def main() -> int:
     a = p.parse_args()
     cfg = load_config(a.config)
     load0 = os.getloadavg()
-    c0 = os.times()
     t0 = time.perf_counter()
     res = tune(cfg, seed=a.seed, max_evals=a.max_evals)
     wall = time.perf_counter() - t0
-    c1 = os.times()
-    cpu = (c1.user + c1.system + c1.children_user + c1.children_system
-           - c0.user - c0.system - c0.children_user - c0.children_system)
     load1 = os.getloadavg()
     print(res.table())
     print(f"{'every requirement met' if res.met else 'MISSED'}; worst margin ratio "
           f"{res.worst_ratio:.3f}; {res.evaluations} evaluations, seed {res.seed}")
-    print(f"cdmgen tune: {wall:.1f} s wall (target <= 120 s), {cpu:.1f} s CPU in this process "
-          f"and its workers; load average {load0[0]:.2f} before, {load1[0]:.2f} after "
-          f"({os.cpu_count()} CPUs)")
+    print(f"cdmgen tune: {wall:.1f} s wall (target <= 120 s); load average {load0[0]:.2f} "
+          f"before, {load1[0]:.2f} after ({os.cpu_count()} CPUs)")
     # one float evaluation against one exact design and build, in this run
     plant = build_plant(cfg.plant)
     t1 = time.perf_counter()
@@ -72,12 +67,19 @@ def main() -> int:
     point = problem.space.start()
     n = 20
     t2 = time.perf_counter()
+    p2 = time.process_time()
     for _ in range(n):
         obj.key_of(obj.figures(point))
     fast_s = (time.perf_counter() - t2) / n
-    print(f"one float evaluation {1e3 * fast_s:.1f} ms (nominal and "
-          f"{len(problem.plants.labels) - 1} corners), one exact design and build "
-          f"{exact_s:.2f} s: ratio {exact_s / fast_s:.0f}")
+    fast_cpu = (time.process_time() - p2) / n
+    print(f"one float evaluation {1e3 * fast_s:.1f} ms wall, {1e3 * fast_cpu:.1f} ms CPU "
+          f"(nominal and {len(problem.plants.labels) - 1} corners), one exact design and "
+          f"build {exact_s:.2f} s wall: ratio {exact_s / fast_s:.0f}")
+    search_cpu = res.evaluations * fast_cpu
+    print(f"estimate for two idle cores: the search's {res.evaluations} evaluations are "
+          f"{search_cpu:.0f} s of CPU ({search_cpu / 2:.0f} s on two), plus three exact "
+          f"designs and builds (the start, the winner and this one: about "
+          f"{3 * exact_s * fast_cpu / fast_s:.0f} s scaled the same way)")
     bundled = ROOT / "examples" / "r50_hover_full.yaml"
     same = _loops(res.text) == _loops(bundled.read_text())
     print(f"the result {'is' if same else 'is NOT'} the bundled {bundled.name}'s loops")
