@@ -235,3 +235,41 @@ def test_the_margins_json_shape() -> None:
     _shape(sm, ["d_lat", "d_ped"], ["v", "phi", "r"])
     assert sm["loop"].startswith("sampled-data (ZOH plant at T = 0.01 s")
     assert man["design"]["margins"] == m
+
+
+def test_margins_that_cannot_be_computed_fail_every_requirement(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No margins, no pass: every requirement in force counts as unmet, and a warning says why."""
+    import importlib
+
+    import numpy as np
+
+    from cdmgen import api
+
+    design_stage = importlib.import_module("cdmgen.design")   # the package, not api.design
+
+    def broken(*_a: object, **_k: object) -> None:
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(design_stage, "vehicle_margins", broken)
+    cfg = loads_config(LON + "requirements: {phase_margin_deg: 30}\n")
+    d = api.design(cfg)
+    assert d.margins is None
+    assert any("margins of the finished vehicle not computed: Singular matrix" in w
+               for w in d.warnings)
+    assert d.requirements is not None and not d.requirements.met
+    assert len(d.requirements.results) == 2        # nominal and corners, both unmet
+
+
+def test_a_corner_requirement_without_corners_is_not_met() -> None:
+    """The DC motor has no plant parameters: a stated corner requirement cannot be checked."""
+    from cdmgen import api
+
+    text = (CASES / "dc_motor.yaml").read_text()
+    d = api.design(loads_config(text + "requirements: {corners: {phase_margin_deg: 30}}\n"))
+    assert d.margins.corners == ()
+    [row] = d.requirements.results
+    assert not row.met and row.where.startswith("no corners")
+    # a nominal requirement alone is checked on the nominal loop only
+    d = api.design(loads_config(text + "requirements: {phase_margin_deg: 30}\n"))
+    assert [(r.requirement.scope, r.met) for r in d.requirements.results] == [("nominal", True)]

@@ -10,6 +10,9 @@ Defaults (where the ``requirements`` section does not give a key):
 
 Keys under ``corners:`` apply on every corner; a key the corners do not give takes the
 nominal value. A requirement on the corners is checked on the worst corner for each figure.
+Without corners (no perturbation moves a parameter of the plant) a requirement stated under
+``corners:`` is not met (it cannot be checked); one that only inherits a default or the
+nominal value is left out.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from typing import Any
 from ..config.requirements import KEYS, RequirementsSpec, Value
 from .margins import BreakMargins, MarginSet, VehicleMargins
 
-__all__ = ["MIL_F_9490D", "Outcome", "Requirement", "Result", "check", "resolve"]
+__all__ = ["MIL_F_9490D", "Outcome", "Requirement", "Result", "check", "not_checked",
+           "resolve"]
 
 MIL_F_9490D = "MIL-F-9490D default"
 UNITS = {"least_damping": "", "gain_margin_db": " dB", "phase_margin_deg": " deg",
@@ -230,6 +234,10 @@ def check(reqs: tuple[Requirement, ...], margins: VehicleMargins) -> Outcome:
                 rows.append(Result(r, where, f, ok, by))
             continue
         if not margins.corners:
+            if r.source == "config":   # stated for the corners, and there are none
+                rows.append(Result(r, "no corners (verify.coupled_perturbations and "
+                                      "verify.perturbations move no parameter)", None, False,
+                                   None))
             continue
         for i, (where, _b) in enumerate(_places(r, margins.nominal)):
             worst: Result | None = None
@@ -242,6 +250,12 @@ def check(reqs: tuple[Requirement, ...], margins: VehicleMargins) -> Outcome:
             assert worst is not None
             rows.append(worst)
     return Outcome(margins.loop, reqs, tuple(rows), len(margins.corners))
+
+
+def not_checked(reqs: tuple[Requirement, ...], loop: str, why: str) -> Outcome:
+    """Every requirement unmet because the margins could not be computed (``why``)."""
+    return Outcome(loop, reqs, tuple(Result(r, f"nowhere: {why}", None, False, None)
+                                     for r in reqs))
 
 
 def _rank(r: Result) -> float:
