@@ -58,7 +58,7 @@ def test_wheel_install_builds_the_bundled_example(tmp_path: Path) -> None:
     for part in ("cdmgen/templates/controller.c.j2", "cdmgen/examples/r50_hover_lon.yaml",
                  "cdmgen/data/r50_model.json", "cdmgen/c_runtime/",
                  "cdmgen/verify/loop.py", "cdmgen/wcet/emulator.py", "cdmgen/report/",
-                 "cdmgen/pil/link.py", "cdmgen/c_runtime/pil_main.c",
+                 "cdmgen/pil/link.py", "cdmgen/tune/search.py", "cdmgen/c_runtime/pil_main.c",
                  "cdmgen/c_runtime/netduinoplus2.ld", "cdmgen/c_runtime/board_mps2_an386.c",
                  "cdmgen/templates/controller.mk.j2"):
         assert part in listing, part
