@@ -2,13 +2,14 @@
 
 Run from the checkout: ``.venv/bin/python bench/bench_tune.py [CONFIG] [--seed N]
 [--max-evals N]`` (default ``bench/r50_hover_full_start.yaml``: the r50_hover_full design of
-before issue 17, with the ``tune:`` bounds and the ``requirements:`` it is tuned to). The
+before issue 17, with the ``tune:`` bounds and the ``requirements:`` it is tuned to;
+``bench/r50_forward_full_start.yaml`` is the forward condition's start). The
 target is at most 2 minutes on the 2-core development machine; the figure printed is the
 wall time of the whole ``cdmgen tune`` (the exact design and build of the configuration as
 given, the search, the exact confirmation of the winner), with the load average beside it
 (the machine is shared: figures taken under load are noisy). Also printed, measured in the
 same run: the cost of one float evaluation against one exact design and build, and whether
-the result is the bundled ``examples/r50_hover_full.yaml`` (same loops, same values).
+the result is the bundled example of the same name (same loops, same values).
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def main() -> int:
           f"{search_cpu:.0f} s of CPU ({search_cpu / 2:.0f} s on two), plus three exact "
           f"designs and builds (the start, the winner and this one: about "
           f"{3 * exact_s * fast_cpu / fast_s:.0f} s scaled the same way)")
-    bundled = ROOT / "examples" / "r50_hover_full.yaml"
+    bundled = ROOT / "examples" / f"{cfg.name}.yaml"
     same = _loops(res.text) == _loops(bundled.read_text())
     print(f"the result {'is' if same else 'is NOT'} the bundled {bundled.name}'s loops")
     return 0 if res.met else 1

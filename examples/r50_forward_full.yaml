@@ -17,7 +17,8 @@
 # same controller here; on the coupled forward-flight model it keeps its margins (at least
 # +/-11.3 dB and 64.5 deg, multi-loop 1.02) but loses damping: 0.424, and 0.370 at the worst
 # corner, below the 0.45 and 0.40 asked. So this condition has its own gammas and tau: the
-# output of `cdmgen tune` from the hover loops (seed 1, 1500 evaluations), the same degrees.
+# output of `cdmgen tune bench/r50_forward_full_start.yaml` (the hover loops; seed 1, 1500
+# evaluations), the same degrees.
 # Sampled at 100 Hz, every other loop closed at each input break:
 #   d_lon -12.0 .. +15.8 dB, 69.0 deg; d_col .. +30.8 dB, 69.2 deg; d_lat -13.1 .. +8.5 dB,
 #   51.5 deg; d_ped .. +25.3 dB, 98.8 deg; multi-loop input disk margin 0.861; least damping
