@@ -155,10 +155,15 @@ def _exact(cfg: Config) -> BuildResult | None:
 
     An unstable design is built too (``allow_unstable``): its figures say what it misses.
     """
+    return _exact_or_why(cfg)[0]
+
+
+def _exact_or_why(cfg: Config) -> tuple[BuildResult | None, CdmgenError | None]:
+    """:func:`_exact`, and why it does not build when it does not."""
     try:
-        return build_config(replace(cfg, allow_unstable=True))
-    except (DesignError, CheckFailed):
-        return None
+        return build_config(replace(cfg, allow_unstable=True)), None
+    except (DesignError, CheckFailed) as err:
+        return None, err
 
 
 def _outcome(res: BuildResult) -> Outcome:
@@ -215,7 +220,7 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
                           source="cdmgen tune")
     text = _text(cfg)
     plant = build_plant(cfg.plant)
-    base_res = _exact(cfg)
+    base_res, why = _exact_or_why(cfg)
     baseline = base_res.design if base_res is not None else _design_or_none(cfg, plant)
     try:
         problem = Problem(cfg, plant, baseline, n_freq=SEARCH_FREQ)
@@ -262,8 +267,11 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
         if best is None or k0 >= best[0]:
             best = (k0, space.start(), base_res)   # never worse than what was given
     if best is None:
+        if isinstance(why, DesignError):   # it cannot be built at all: bad input
+            raise cfg.locate(replace_message(why, "cdmgen tune found no design that builds, "
+                                                  "and the configuration does not build: "))
         raise CdmgenError("no candidate the search found designs exactly, and the "
-                          "configuration does not design as it stands")
+                          f"configuration does not build as it stands ({why})")
     key, point, res = best
     edits, changes = _edits(space, point)
     out_text = apply(text, edits)
@@ -272,6 +280,11 @@ def tune(cfg: Config, *, seed: int = DEFAULT_SEED, max_evals: int = DEFAULT_EVAL
                       after=_outcome(res), met=key[0], changes=changes,
                       evaluations=found.evaluations, seed=seed, budget=max_evals,
                       worst_ratio=key[1])
+
+
+def replace_message(err: DesignError, prefix: str) -> DesignError:
+    """The same error (its key) with a prefix to its message."""
+    return DesignError(prefix + err.message, err.key)
 
 
 def _design_or_none(cfg: Config, plant: Any) -> Any:
