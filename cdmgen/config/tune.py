@@ -109,7 +109,7 @@ def parse_tune(node: Node | None) -> TuneSpec | None:
     """
     if node is None:
         return None
-    node.mapping(("loops",))
+    node.mapping()
     loops_node = node.child("loops")
     if loops_node is None:
         return TuneSpec()
@@ -118,8 +118,7 @@ def parse_tune(node: Node | None) -> TuneSpec | None:
                                "{d_lon: {ac_degree: [1, 2]}}")
     out = []
     for name in loops_node.value:
-        ln = loops_node.req(name).mapping(("ac_degree", "bc_degree", "gammas", "tau", "fixed",
-                                           "hold"))
+        ln = loops_node.req(name).mapping()
         hold = ln.child("hold")
         acd = ln.child("ac_degree")
         bcd = ln.child("bc_degree")

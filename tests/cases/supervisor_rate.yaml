@@ -17,7 +17,10 @@ conditions:
 supervisor:
   modes:
     - {name: hover, condition: hover}
-    - {name: forward, condition: forward}
+    # a mode's own requirements (they replace the config's for that mode; one input has no
+    # default): the forward loop keeps 39 deg nominal and 26 deg on its worst corner
+    - {name: forward, condition: forward,
+       requirements: {phase_margin_deg: 30, corners: {phase_margin_deg: 20}}}
     - name: hover_q
       condition: hover
       design: &q
