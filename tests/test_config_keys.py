@@ -96,6 +96,16 @@ requirements:
   corners: {least_damping: 0.3, gain_margin_db: 4.5, phase_margin_deg: 35, disk_margin: 0.4,
             delay_margin_s: 0.01}
 """,
+    "tune": """
+plant: {builtin: r50}
+design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2,
+         fixed: {k2: 0}}
+tune:
+  loops:
+    d_lon: {ac_degree: [0, 1], bc_degree: [[1, 1], [1, 2], [0, 0]], gammas: [1.5, 5],
+            tau: [1, 4], fixed: {k2: [-0.1, 0.1]}}
+    d_col: {hold: true}
+""",
 }
 
 
