@@ -13,7 +13,7 @@ The public API is what this package names (python-control style)::
     r = cdmgen.verify(b); r.passed
 
 :func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report`,
-:func:`tune` and the
+:func:`trim`, :func:`tune` and the
 :class:`Design` and :class:`Build` they return; :class:`ConfigError` (bad input) and
 :class:`CheckFailed` (a check failed). Nothing else is promised. The command line
 (``cdmgen --help``) is a thin layer over the same functions; README.md documents both.
@@ -22,11 +22,11 @@ The public API is what this package names (python-control style)::
 import sys
 import types
 
-from .api import Build, Design, build, design, pil, report, tune, verify, wcet
+from .api import Build, Design, build, design, pil, report, trim, tune, verify, wcet
 from .errors import CdmgenError, CheckFailed, ConfigError
 from .version import __version__
 
-_API = frozenset({"build", "design", "pil", "report", "tune", "verify", "wcet"})
+_API = frozenset({"build", "design", "pil", "report", "trim", "tune", "verify", "wcet"})
 
 
 class _Package(types.ModuleType):
@@ -46,4 +46,4 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 __all__ = ["Build", "CdmgenError", "CheckFailed", "ConfigError", "Design", "__version__",
-           "build", "design", "pil", "report", "tune", "verify", "wcet"]
+           "build", "design", "pil", "report", "trim", "tune", "verify", "wcet"]
