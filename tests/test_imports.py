@@ -26,8 +26,8 @@ PKG = Path(__file__).resolve().parent.parent / "cdmgen"
 KNOWN_CIRCLE_ARROWS: dict[tuple[str, str], str] = {}
 
 #: the pipeline's stages, first to last: a module imports only its own stage or earlier ones
-STAGES = ("config", "plant", "design", "codegen", "verify", "wcet", "pil", "report", "api",
-          "cli")
+STAGES = ("config", "plant", "design", "codegen", "verify", "wcet", "pil", "report", "tune",
+          "api", "cli")
 #: the modules at the top of the package and their stage; "base" modules (errors, exact
 #: arithmetic, the version, data locations) sit below every stage and import no stage
 TOP_LEVEL = {
