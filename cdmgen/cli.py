@@ -247,7 +247,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     pngs = sorted(n for n in rep.files if n.endswith(".png"))
     sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and "
                      f"{len(pngs)} figures\n")
-    for key in ("best", "pitch_rate", "c_loop"):   # pitch_rate: only a theta/q comparison
+    for vd in rep.panel:
+        sys.stdout.write(f"  verdict {vd.design}: {vd.headline}\n")
+    # best: only with two or more designs; pitch_rate: only a theta/q comparison
+    for key in ("best", "pitch_rate", "c_loop"):
         if key in rep.verdicts:
             sys.stdout.write(f"  {rep.verdicts[key]}\n")
     if not c_bit_exact(rep):

@@ -88,3 +88,7 @@ verify:
   # and the acceptance grid of issue 10, +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr (64 corners),
   # closed around the sampled coupled model (eigenvalues)
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}
+report:
+  # the LQR + Kalman design on the same coupled plant, shown beside it by `cdmgen report`
+  # (paths relative to this file; --no-compare leaves it out)
+  compare: [r50_hover_full_lqr.yaml]

@@ -132,8 +132,8 @@ def test_the_report_states_what_each_design_becomes_on_the_coupled_model() -> No
     from cdmgen.report import _coupled_paragraphs
 
     res = build(load_config(EXAMPLES / "r50_hover_lon.yaml"))
-    rep = SimpleNamespace(variants=[SimpleNamespace(label="r50_hover_lon", build=res)])
-    (para,) = _coupled_paragraphs(rep)  # type: ignore[arg-type]
+    variants = [SimpleNamespace(label="r50_hover_lon", build=res)]
+    (para,) = _coupled_paragraphs(variants, [coupled_check(res)])  # type: ignore[arg-type]
     assert para.startswith("On the coupled model, r50_hover_lon: ")
     assert "UNSTABLE" in para and "NOT on the coupled model" in para
 

@@ -4,7 +4,10 @@
 ``report.compare`` list), runs the nominal scenarios and the robustness study, draws the
 figures and writes the text; :func:`write_report` puts ``index.html``, ``summary.md`` and
 the PNGs into a directory atomically. Nothing here knows which designs exist: the verdicts
-(best design, the pitch-rate claim, the comparison with the paper's loop) are computed.
+(each design's panel of :mod:`.verdict`, fit to fly or what is missing; with two or more
+designs the best by the numbers, the pitch-rate claim, the comparison with the paper's
+loop) are computed. The tables are :mod:`.tables`'; :mod:`.page` lays them out to fit a
+1,300 px window.
 
 Several loops (``design.loops``): one response figure per reference, one coefficient
 diagram and one relations figure per loop, one metrics row per loop (margins at that loop's
@@ -15,121 +18,63 @@ are verify's figures, computed with the reference interpreter (:mod:`.faults`).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 from matplotlib.figure import Figure
-from numpy.typing import NDArray
 
-from ..codegen.writer import write_tree
 from ..config.core import BuiltinPlant, Config
-from ..text import fmt_complex, fmt_poly
-from ..verify import JitterPoint
+from ..errors import CdmgenError
+from ..verify.coupled import CoupledCheck, coupled_check, format_coupled
+from ..wcet import measure
+from ..wcet.result import WcetResult
 from . import figures as figs
+from . import tables, verdict
 from .compare import Described, pitch_rate_claims, rank
-from .faults import Faults, faults
-from .page import Section, Table, db, num, render_html, render_markdown
-from .perturb import Study, plan
+from .faults import faults
+from .page import Details, Section, Table, num, render_html, render_markdown
+from .perturb import plan
 from .progress import Progress
-from .study import Nominal, Robust, loop_designs, nominal, robust, work
+from .result import MARKER_TEXT, Report, write_report
+from .study import loop_designs, nominal, robust, work
 from .variants import Variant, load_variants
-
-Array = NDArray[np.float64]
-
-MARKER_TEXT = ("This directory is written by `cdmgen report`; every report replaces its "
-               "contents as a whole.\n")
-
-
-@dataclass
-class Report:
-    """Everything a report produced.
-
-    Attributes
-    ----------
-    name : str
-        The configuration's name.
-    variants : list of Variant
-        The compared designs (the configuration first).
-    nominals : list of Nominal
-        Their nominal runs.
-    robust : list of Robust or None
-        Their robustness studies (None: no perturbed parameter).
-    study : Study
-        The perturbation plan.
-    figures : dict
-        Variant label / metric key -> value (what the tables print).
-    files : dict
-        File name -> content (``index.html``, ``summary.md``, PNGs).
-    plotted : dict
-        PNG name -> {line label: y data} of every labelled line.
-    cycles : dict
-        Variant label -> cycles per step (max) when measured.
-    verdicts : dict
-        ``best`` and ``winners`` sentences; ``pitch_rate`` only when a theta and a q design
-        of the R-50 are compared (the seed paper's claim).
-    faults : list of Faults or None
-        Each variant's fault figures (None: not computed).
-    """
-
-    name: str
-    variants: list[Variant]
-    nominals: list[Nominal]
-    robust: list[Robust | None]
-    study: Study
-    figures: dict[str, dict[str, float]]
-    files: dict[str, bytes] = field(default_factory=dict)
-    plotted: dict[str, dict[str, Array]] = field(default_factory=dict)
-    cycles: dict[str, float | None] = field(default_factory=dict)
-    verdicts: dict[str, str] = field(default_factory=dict)
-    faults: list[Faults | None] = field(default_factory=list)
-
-    @property
-    def loops(self) -> int:
-        """Number of loops (references) of the main design."""
-        return len(self.nominals[0].loops)
-
-    def write(self, directory: str | Path, force: bool = False) -> Path:
-        """Write the report's files into ``directory`` as a whole (see :func:`write_report`).
-
-        Returns
-        -------
-        Path
-            The directory.
-        """
-        out = Path(directory)
-        write_report(self.files, out, force=force)
-        return out
-
+from .verdict import Verdict
 
 #: ``faults`` of :func:`make_report`: which variants get the fault scenarios.
 FAULTS = ("all", "main", "none")
 
 
-def measure_cycles(variants: list[Variant], target: str) -> tuple[dict[str, float | None],
-                                                                     list[str]]:
-    """Cycles (or host instructions) per step of every variant, by :func:`cdmgen.wcet.measure`.
+def measure_wcet(variants: list[Variant], target: str
+                 ) -> tuple[dict[str, WcetResult | None], list[str]]:
+    """The worst case of every variant's step, by :func:`cdmgen.wcet.measure`.
 
-    Slow (about a minute per design on the emulated Cortex-M4F); a failure is a note.
+    Slow (about a minute per design on the emulated Cortex-M4F); a failure is a note (and
+    that variant's result None).
     """
-    from ..errors import CdmgenError
-    from ..wcet import measure
-
-    out: dict[str, float | None] = {}
+    out: dict[str, WcetResult | None] = {}
     notes = []
     for v in variants:
         try:
-            wr = measure(v.build, target)
+            out[v.label] = measure(v.build, target)
         except CdmgenError as err:
             out[v.label] = None
             notes.append(f"{v.label}: wcet not measured ({str(err).splitlines()[0]})")
-            continue
-        out[v.label] = float(wr.cycles_max if wr.cycles_max is not None
-                             else wr.instructions_max)
     return out, notes
+
+
+def measure_cycles(variants: list[Variant], target: str) -> tuple[dict[str, float | None],
+                                                                     list[str]]:
+    """Cycles (or host instructions) per step of every variant (see :func:`measure_wcet`)."""
+    res, notes = measure_wcet(variants, target)
+    return {k: _cycles(w) for k, w in res.items()}, notes
+
+
+def _cycles(wr: WcetResult | None) -> float | None:
+    if wr is None:
+        return None
+    return float(wr.cycles_max if wr.cycles_max is not None else wr.instructions_max)
 
 
 def make_report(cfg: Config, monte_carlo: int | None = None, wcet: str | None = None,
@@ -203,7 +148,9 @@ def make_report(cfg: Config, monte_carlo: int | None = None, wcet: str | None = 
     fbar.close()
     notes: list[str] = []
     if wcet:
-        rep.cycles, notes = measure_cycles(variants, wcet)
+        rep.wcet, notes = measure_wcet(variants, wcet)
+        rep.cycles = {k: _cycles(w) for k, w in rep.wcet.items()}
+    rep.coupled = [coupled_check(v.build) for v in variants]
     _draw(rep)
     _write_text(rep, wcet, notes)
     return rep
@@ -247,142 +194,15 @@ def _draw(rep: Report) -> None:
         put("stuck_actuator.png", figs.stuck(main, f0.stuck))
 
 
-def _gammas(v: Variant, k: int | None = None) -> str:
-    d = v.build.design if k is None else loop_designs(v)[k]
-    return ", ".join(num(g, 3) for g in d.analysis.gammas)
-
-
-def _tiny(x: float, below: float = 1e-9) -> float:
-    """0 for a figure that is rounding (overshoot [%], steady-state error), else ``x``."""
-    return 0.0 if math.isfinite(x) and abs(x) < below else x
-
-
-def _multi(rep: Report) -> bool:
-    return any(len(n.loops) > 1 for n in rep.nominals)
-
-
-def _metrics_table(rep: Report, wcet: str | None) -> Table:
-    multi = _multi(rep)
-    unit = rep.variants[0].unit(rep.variants[0].build.controller.tracked) or "output unit"
-    head = ("design", *(("loop", "coupling") if multi else ()), "feedback", "rise [s]",
-            "settling 2 % [s]", "overshoot [%]", "peak command",
-            "disturbance peak" + ("" if multi else f" [{unit}]"), "recovery [s]",
-            "steady-state error", "least damping", "gammas", "tau [s]",
-            "stable loop gain (dB)", "phase margin [deg] @ [rad/s]", "cycles/step")
-    rows = []
-    for v, n in zip(rep.variants, rep.nominals, strict=True):
-        cyc = rep.cycles.get(v.label)
-        designs = loop_designs(v)
-        for lr in n.loops:
-            f = lr.figures if len(n.loops) > 1 else rep.figures[v.label]
-            d = designs[lr.index] if lr.index < len(designs) else v.build.design
-            c = d.controller
-            extra: tuple[str, ...] = ()
-            if multi:
-                extra = (f"{lr.command}: {lr.reference}", num(f["coupling"]))
-            peak = num(f["dist_peak"]) + (f" {v.unit(lr.tracked)}" if multi
-                                           and v.unit(lr.tracked) else "")
-            rows.append((
-                v.label, *extra, ", ".join(c.outputs), num(f["rise"]), num(f["settling"]),
-                num(_tiny(f["overshoot"])), num(f["peak_cmd"]), peak, num(f["recovery"]),
-                num(_tiny(f["sse"])), num(f["least_damping"]),
-                _gammas(v, lr.index if len(n.loops) > 1 else None), num(f["tau"], 4),
-                f"({num(f['gain_low'])}, {num(f['gain_high'])}) = ({db(f['gain_low'])}, "
-                f"{db(f['gain_high'])})", f"{num(f['pm'])} @ {num(f['wc'])}",
-                (num(cyc, 6) if cyc is not None else "n/a") if wcet
-                else "n/a (--wcet)"))
-    return Table(head, tuple(rows))
-
-
-def _coupled_paragraphs(rep: Report) -> list[str]:
+def _coupled_paragraphs(variants: list[Variant], coupled: list[CoupledCheck | None]
+                        ) -> list[str]:
     """Each built-in-plant design on the vehicle's coupled 13-state model (verify's check)."""
-    from ..verify.coupled import coupled_check, format_coupled
-
     out = []
-    for v in rep.variants:
-        cc = coupled_check(v.build)
+    for v, cc in zip(variants, coupled, strict=True):
         if cc is not None:
             out.append(f"On the coupled model, {v.label}: "
                        + " ".join(line.strip() for line in format_coupled(cc)))
     return out
-
-
-def _robust_table(rep: Report) -> Table:
-    multi = _multi(rep)
-    head = ("design", *(("step on",) if multi else ()), "corners stable",
-            "worst corner damping", "Monte Carlo stable", "worst MC damping",
-            "5th pct damping", "settling median / p95 / max [s]", "not settled",
-            "overshoot median / p95 / max [%]")
-    rows = []
-    for v, n, r in zip(rep.variants, rep.nominals, rep.robust, strict=True):
-        for lr in n.loops:
-            lead = (v.label, *((lr.reference,) if multi else ()))
-            if r is None:
-                rows.append((*lead, "not perturbed", *(["n/a"] * 7)))
-                continue
-            f = r.summary_ref(lr.index)
-            ns = int(np.sum(r.corner_stable))
-            mc = int(f["mc"])
-            if mc:
-                rows.append((
-                    *lead, f"{ns}/{r.corner_stable.size}", num(f["corner_worst_damping"]),
-                    f"{100 * f['mc_stable']:.2f} % of {mc}", num(f["mc_worst_damping"]),
-                    num(f["mc_damping_p5"]),
-                    f"{num(f['mc_settling_median'])} / {num(f['mc_settling_p95'])} / "
-                    f"{num(f['mc_settling_max'])}", f"{100 * (1 - f['mc_settled']):.2f} %",
-                    f"{num(_tiny(f['mc_overshoot_median']))} / "
-                    f"{num(_tiny(f['mc_overshoot_p95']))} / "
-                    f"{num(_tiny(f['mc_overshoot_max']))}"))
-            else:
-                rows.append((*lead, f"{ns}/{r.corner_stable.size}",
-                             num(f["corner_worst_damping"]), *(["n/a (no Monte Carlo)"] * 6)))
-    return Table(head, tuple(rows))
-
-
-def _secs(x: float | None) -> str:
-    if x is None or math.isnan(x):
-        return "n/a"
-    return "never" if math.isinf(x) else f"{x:.2f}"
-
-
-def _err(x: float) -> str:
-    """A tracking error after release; one beyond 1e6 output units is a diverged loop."""
-    return f"diverged ({num(x)})" if not math.isfinite(x) or abs(x) > 1e6 else num(x)
-
-
-def _jitter_cell(j: JitterPoint | None) -> str:
-    if j is None:
-        return "n/a"
-    return num(j.least_damping) if j.stable else f"UNSTABLE (radius {j.spectral_radius:.4f})"
-
-
-def _faults_table(rep: Report) -> Table | None:
-    """One row per variant with fault figures: dropout, stuck actuator, jitter."""
-    rows = []
-    for v, fl in zip(rep.variants, rep.faults, strict=True):
-        if fl is None:
-            continue
-        f = fl.figures
-        unit = v.unit(v.build.controller.tracked)
-        drop = (f"{num(f['dropout_deviation'])}{' ' + unit if unit else ''} / "
-                f"{_secs(f['dropout_recovery_s'])}" if "dropout_deviation" in f else "n/a")
-        if "release_error" in f:
-            err = f"{_err(f['release_error'])} / {_err(f['release_error_no_aw'])}"
-            rec = f"{_secs(f['release_recovery_s'])} / {_secs(f['release_recovery_no_aw_s'])}"
-            longest = (f"{f['recoverable_s']:g} / {f['recoverable_no_aw_s']:g}"
-                       if "recoverable_s" in f else "20 s recovered")
-        else:
-            err = rec = longest = "n/a"
-        jit = {round(j.factor, 6): j for j in fl.jitter}
-        rows.append((v.label, drop, err, rec, longest,
-                     *(_jitter_cell(jit.get(x)) for x in (0.8, 1.0, 1.2))))
-    if not rows:
-        return None
-    head = ("design", "dropout: off nominal / back within 2 % [s]",
-            "stuck 20 s: error after release, anti-windup / none",
-            "recovery [s], anti-windup / none", "longest stuck time recovered [s], "
-            "anti-windup / none", "jitter 0.8 T least damping", "T", "1.2 T")
-    return Table(head, tuple(rows))
 
 
 def _model_notes(rep: Report) -> list[str]:
@@ -405,23 +225,6 @@ def _model_notes(rep: Report) -> list[str]:
                    + (f"; {', '.join(used)} {'is' if len(used) == 1 else 'are'} among the "
                       "perturbed parameters of the robustness study." if used else "."))
     return out
-
-
-def _corner_table(rep: Report) -> Table | None:
-    idx = [i for i, r in enumerate(rep.robust) if r is not None]
-    if not idx:
-        return None
-    head = ("corner", *(rep.variants[i].label for i in idx))
-    rows = []
-    for j in range(rep.study.corners.shape[0]):
-        cells = []
-        for i in idx:
-            r = rep.robust[i]
-            assert r is not None
-            cells.append(num(float(r.corner_damping[j])) + ("" if r.corner_stable[j]
-                                                            else " (unstable)"))
-        rows.append((rep.study.corner_label(j), *cells))
-    return Table(head, tuple(rows))
 
 
 def _paper_lines(rep: Report) -> list[str]:
@@ -470,6 +273,8 @@ def c_bit_exact(rep: Report) -> bool:
 
 def _verdicts(rep: Report) -> dict[str, str]:
     out: dict[str, str] = {"c_loop": c_in_the_loop(rep)}
+    if len(rep.variants) < 2:   # one design: nothing to rank it against
+        return out
     rk = rank(rep.figures)
     order = sorted(rep.variants, key=lambda v: rk.mean_rank[v.label])
     out["best"] = (f"Best by the numbers: {rk.best} (mean rank "
@@ -498,69 +303,113 @@ def _fig(rep: Report, number: int) -> str:
     return f" (Fig. {number})" if isinstance(spec, BuiltinPlant) and spec.model == "r50" else ""
 
 
-def _dc_cell(n: Nominal) -> str:
-    if len(n.loops) == 1:
-        return num(n.figures["dc"], 4)
-    return ", ".join(f"{lr.tracked}/{lr.reference} {num(lr.figures['dc'], 4)}"
-                     for lr in n.loops)
-
-
-def _polynomials(rep: Report) -> list[str]:
+def _panel(rep: Report, wcet: str | None, wcet_notes: list[str]) -> list[Verdict]:
+    """Each design's verdict, from the report's own evidence."""
     out = []
-    for v in rep.variants:
-        loops = loop_designs(v)
-        if len(loops) > 1:
-            for k, d in enumerate(loops):
-                c = d.controller
-                closed = f", loops 0..{k - 1} closed" if k else ""
-                whole = " (the whole loop)" if k == len(loops) - 1 else ""
-                out.append(f"{v.label}, loop {k} ({c.command} -> {c.reference}{closed})"
-                           f"{whole}: P(s) = {fmt_poly(d.analysis.p)}")
-        out.append(f"{v.label}: P(s) = {fmt_poly(v.build.design.analysis.p)}; least-damped "
-                   "poles " + ", ".join(fmt_complex(z) for z in _least_damped(v)))
+    why = "; ".join(rep.study.notes) or "nothing perturbed"
+    for v, r, cc in zip(rep.variants, rep.robust, rep.coupled, strict=True):
+        note = next((n.split("(", 1)[-1].rstrip(")") for n in wcet_notes
+                     if n.startswith(f"{v.label}: ")), "")
+        out.append(Verdict(v.label, (
+            verdict.stability(v.build, cc, "#designs"),
+            verdict.robustness(r, cc, why, "#robustness"),
+            verdict.c_in_the_loop(r, "#robustness"),
+            verdict.wcet(rep.wcet.get(v.label), bool(wcet), note, "#wcet" if wcet else ""))))
     return out
+
+
+VERDICT_TEXT = (
+    "One panel per design. It is fit to fly only when every check below was made and passed; "
+    "a failed check says NOT FIT TO FLY, a check this report could not make says what is "
+    "missing and how to get it. Each check links to its evidence further down: stable (the "
+    "continuous loop, the sampled-data loop with the discrete controller and the ZOH plant, "
+    "and the vehicle's coupled model when the design is on a subsystem of it), robustness "
+    "(every corner and every Monte Carlo plant stable; the fraction stable is the figure), "
+    "bit-exact C in the loop (the study's time responses run with the generated C, every lane "
+    "compared bit for bit with the reference) and the worst case on the target (with --wcet).")
 
 
 def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
     rep.verdicts = _verdicts(rep)
+    rep.panel = _panel(rep, wcet, extra_notes)
     main = rep.variants[0]
-    multi = _multi(rep)
-    sections: list[Section] = []
+    multi = tables.multi_loop(rep)
+    sections: list[Section] = [Section("Verdict", (VERDICT_TEXT,),
+                                       panels=tuple(vd.panel() for vd in rep.panel),
+                                       anchor="verdict")]
     desc = Table(("design", "file", "description", "DC gain", "least damping (whole loop)",
                   "sampled-data least damping"),
-                 tuple((v.label, Path(v.path).name, v.description, _dc_cell(n),
+                 tuple((v.label, Path(v.path).name, v.description, tables.dc_cell(n),
                         num(float(v.build.design.analysis.least_damping)),
                         num(rep.figures[v.label]["sampled_damping"]))
-                       for v, n in zip(rep.variants, rep.nominals, strict=True)))
-    sections.append(Section("Designs compared", (
+                       for v, n in zip(rep.variants, rep.nominals, strict=True)),
+                 ident="designs-table")
+    sections.append(Section("Designs compared" if len(rep.variants) > 1 else "Design", (
         f"The configuration {Path(main.path).name}"
         + (" and its report.compare list, each" if len(rep.variants) > 1 else ",")
         + " built through the same pipeline (design, realize, discretize, IR) and simulated "
         "as verify does: the plant in float64 by its exact ZOH discretisation, the float64 "
-        "controller with the configured limits and anti-windup.",), (desc,)))
+        "controller with the configured limits and anti-windup."
+        + ("" if len(rep.variants) > 1 else " No other design is compared (report.compare "
+           "names designs on the same plant to show beside it)."),), (desc,),
+        anchor="designs"))
     model = _model_notes(rep)
     if model:
         sections.append(Section("Model", tuple(model)))
     claim = (rep.verdicts["pitch_rate"],) if "pitch_rate" in rep.verdicts else ()
-    sections.append(Section("Conclusions", (rep.verdicts["best"], rep.verdicts["winners"],
-                                            *claim, *_paper_lines(rep))))
+    if "best" in rep.verdicts:
+        sections.append(Section("Comparison", (rep.verdicts["best"], rep.verdicts["winners"],
+                                               *claim, *_paper_lines(rep))))
     loops_text = (" With several loops: one row per loop, each measured on its own "
                   "reference with the others at zero (the impulse on that loop's command); "
                   "coupling is the largest |other tracked output| during that unit step (in "
                   "its unit); least damping, gammas, tau, gain interval and phase margin are "
                   "the loop's own design's, at its break point (its command) with the "
-                  "earlier loops closed and the later ones open; the DC gains above are "
-                  "with every loop closed." if multi else "")
+                  "earlier loops closed and the later ones open (successive closure); the DC "
+                  "gains above are with every loop closed." if multi else "")
     sections.append(Section("Metrics", (
         "Rise time 10-90 % and 2 % settling time and overshoot of a unit step in the "
         "reference (relative to the final value, the DC gain); steady-state error = 1 - DC "
         "gain; peak command over the doublet + impulse run; disturbance peak and recovery "
         "(back within 2 % of the peak) after the input impulse with the reference at 0. "
-        "Least damping, gammas and tau of the continuous closed loop; stable loop-gain "
-        "interval and phase margin with the loop broken at the plant input." + loops_text,),
-        (_metrics_table(rep, wcet),)))
-    sections.append(Section("Closed-loop polynomials (computed)",
-                            code=("\n".join(_polynomials(rep)),)))
+        "Second table: least damping, tau and the stability indices of the continuous "
+        "closed loop; stable loop-gain interval and phase margin with the loop broken at the "
+        "plant input." + loops_text,),
+        (tables.response_table(rep), tables.loop_table(rep, wcet)),
+        details=(Details("Stability indices gamma_i of every design"
+                         + (" and loop" if multi else ""), tables=(tables.gamma_table(rep),)),
+                 Details("Closed-loop polynomials P(s) (computed) and least-damped poles",
+                         code=("\n\n".join(tables.polynomials(rep)),))),
+        anchor="metrics"))
+    sections += _figure_sections(rep, multi)
+    sections.append(_robust_section(rep, multi))
+    ft = tables.faults_table(rep)
+    if ft is not None:
+        sections.append(_faults_section(rep, ft))
+    wt = tables.wcet_table(rep)
+    if wt is not None:
+        sections.append(Section("Worst case", (
+            f"cdmgen wcet's measurement of every design's step on {wcet}: the largest "
+            "instruction count and estimated cycles over verify's scenarios, the branch "
+            "vectors and random vectors, its share of one control frame (target.cpu_hz and "
+            "target.rate_hz), the stack, and whether the target's step was bit-exact with "
+            "the reference.",), (wt,), anchor="wcet"))
+    notes = [*extra_notes]
+    for v in rep.variants:
+        notes += [f"{v.label}: {w}" for w in v.build.warnings]
+    if not wcet:
+        notes.append("cycles per step: run cdmgen report --wcet cortex-m4f (about a minute "
+                     "per design) or cdmgen wcet CONFIG")
+    if notes:
+        sections.append(Section("Notes", tuple(notes)))
+    title = f"cdmgen report: {rep.name}"
+    rep.files["index.html"] = render_html(title, sections).encode()
+    rep.files["summary.md"] = render_markdown(title, sections).encode()
+
+
+def _figure_sections(rep: Report, multi: bool) -> list[Section]:
+    """Coefficient diagrams, input-output relations and responses (the seed's figures)."""
+    main = rep.variants[0]
     cd_figs = []
     for k in range(rep.loops):
         d = loop_designs(main)[k] if rep.loops > 1 else main.build.design
@@ -571,7 +420,7 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
         cd_figs.append((_loop_file(rep, "closed_loop", k),
                         f"Coefficient diagram of {what} of {main.label}" + _fig(rep, 2) + ": "
                         f"{main.description}; gamma = "
-                        f"[{_gammas(main, k if rep.loops > 1 else None)}], tau = "
+                        f"[{tables.gammas(main, k if rep.loops > 1 else None)}], tau = "
                         f"{num(d.analysis.tau, 4)} s; the target lambda T(s) dashed"
                         + (" (it is matched without the modes this loop cannot move, which "
                            "stay in P)" if any("cannot be moved" in w for w in d.warnings)
@@ -579,7 +428,8 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
     cd_figs.append(("coefficients.png", "Closed-loop coefficients |a_i| and stability indices "
                     "gamma_i of every design (the whole loop), against Manabe's standard "
                     "form."))
-    sections.append(Section("Coefficient diagrams" + _fig(rep, 2), figures=tuple(cd_figs)))
+    out = [Section("Coefficient diagrams" + _fig(rep, 2), figures=tuple(cd_figs),
+                   anchor="coefficient-diagrams")]
     rel = []
     for k in range(rep.loops):
         d = loop_designs(main)[k] if rep.loops > 1 else main.build.design
@@ -588,7 +438,8 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
                     + (" (earlier loops closed)" if k else "")
                     + " (Delta = Ap and the numerators Bp_j), and for each design the "
                     "contribution of each path to P = Ac Ap + sum_j Bc_j Bp_j."))
-    sections.append(Section("Input-output relations" + _fig(rep, 3), figures=tuple(rel)))
+    out.append(Section("Input-output relations" + _fig(rep, 3), figures=tuple(rel),
+                       anchor="relations"))
     vs = main.config.verify
     resp = []
     for j, lr in enumerate(rep.nominals[0].loops):
@@ -601,7 +452,12 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
         if multi:
             what += ", the other references at zero: the tracked outputs and every command"
         resp.append((f"responses{_suffix(rep, j)}.png", what + ", every design, nominal plant."))
-    sections.append(Section("Responses" + _fig(rep, 5), figures=tuple(resp)))
+    out.append(Section("Responses" + _fig(rep, 5), figures=tuple(resp), anchor="responses"))
+    return out
+
+
+def _robust_section(rep: Report, multi: bool) -> Section:
+    """Perturbations, the C in the loop, the robustness table, the corner grid folded."""
     if rep.study.perturbations:
         rob_paras = [f"Perturbations: {', '.join(p.text for p in rep.study.perturbations)}"
                      f"; corner grid of {rep.study.corners.shape[0]} plants and "
@@ -626,11 +482,11 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
                      *rep.study.notes]
     else:
         rob_paras = ["No parameter is perturbed.", *rep.study.notes]
-    rob_paras += _coupled_paragraphs(rep)
-    tables = [_robust_table(rep)]
-    ct = _corner_table(rep)
-    if ct is not None:
-        tables.append(ct)
+    rob_paras += _coupled_paragraphs(rep.variants, rep.coupled)
+    ct = tables.corner_table(rep)
+    details = () if ct is None else (
+        Details(f"Least damping on each of the {rep.study.corners.shape[0]} corners",
+                tables=(ct,)),)
     rob_figs = []
     if any(r is not None for r in rep.robust):
         for j, lr in enumerate(rep.nominals[0].loops):
@@ -642,74 +498,41 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
     if "distributions.png" in rep.files:
         rob_figs.append(("distributions.png", "Monte Carlo distributions of settling time, "
                          "overshoot and least damping."))
-    sections.append(Section("Robustness" + _fig(rep, 6), tuple(rob_paras), tuple(tables),
-                            tuple(rob_figs)))
-    ft = _faults_table(rep)
-    if ft is not None:
-        fparas = [
-            "Verify's fault scenarios and jitter study, run with the reference interpreter "
-            "of the generated step (its arithmetic in the configured type; verify checks "
-            "the C against it bit for bit). Sensor dropout: the tracked measurement NaN for "
-            "0.5 s from 25 s; how far the tracked output goes off the nominal run and when "
-            "it is back within 2 % of the doublet amplitude. Stuck actuator: the first "
-            "command's actuator at its high limit for 20 s from 4 s, then released; the "
-            "largest tracking error after release and the recovery time with the "
-            "configured anti-windup and without it (limits kept); when 20 s is not "
-            "recovered, the longest stuck time that is, to 0.25 s. Jitter: the controller, "
-            "coefficients unchanged, run every 0.8 T, T and 1.2 T (least damping of the "
-            "sampled-data loop)."]
-        for v, fl in zip(rep.variants, rep.faults, strict=True):
-            if fl is not None:
-                fparas += [f"{v.label}: {n}" for n in fl.notes]
-        skipped = [v.label for v, fl in zip(rep.variants, rep.faults, strict=True)
-                   if fl is None]
-        if skipped:
-            fparas.append("Not run for " + ", ".join(skipped) + ".")
-        ffigs: tuple[tuple[str, str], ...] = ()
-        f0 = rep.faults[0]
-        if "stuck_actuator.png" in rep.files and f0 is not None and f0.stuck is not None:
-            st = f0.stuck
-            ffigs = (("stuck_actuator.png", f"{main.label}: {st.command} stuck at "
-                      f"{st.stuck_value:g} for {st.window[1] - st.window[0]:g} s from "
-                      f"{st.window[0]:g} s (shaded), with the configured anti-windup "
-                      f"({st.anti_windup}) and without it; the computed command below."),)
-        sections.append(Section("Faults", tuple(fparas), (ft,), ffigs))
-    notes = [*extra_notes]
-    for v in rep.variants:
-        notes += [f"{v.label}: {w}" for w in v.build.warnings]
-    if not wcet:
-        notes.append("cycles per step: run cdmgen report --wcet cortex-m4f (about a minute "
-                     "per design) or cdmgen wcet CONFIG")
-    if notes:
-        sections.append(Section("Notes", tuple(notes)))
-    title = f"cdmgen report: {rep.name}"
-    rep.files["index.html"] = render_html(title, sections).encode()
-    rep.files["summary.md"] = render_markdown(title, sections).encode()
+    return Section("Robustness" + _fig(rep, 6), tuple(rob_paras), (tables.robust_table(rep),),
+                   tuple(rob_figs), details=details, anchor="robustness")
 
 
-def _least_damped(v: Variant) -> list[complex]:
-    ps = list(v.build.design.analysis.poles)
-    if not ps:
-        return []
-    worst = min(ps, key=lambda z: -z.real / abs(z) if abs(z) else 1.0)
-    return [z for z in ps if abs(z - worst) < 1e-12 or abs(z - worst.conjugate()) < 1e-12]
+def _faults_section(rep: Report, ft: Table) -> Section:
+    """Verify's fault scenarios and jitter study, with the stuck-actuator figure."""
+    main = rep.variants[0]
+    fparas = [
+        "Verify's fault scenarios and jitter study, run with the reference interpreter "
+        "of the generated step (its arithmetic in the configured type; verify checks "
+        "the C against it bit for bit). Sensor dropout: the tracked measurement NaN for "
+        "0.5 s from 25 s; how far the tracked output goes off the nominal run and when "
+        "it is back within 2 % of the doublet amplitude. Stuck actuator: the first "
+        "command's actuator at its high limit for 20 s from 4 s, then released; the "
+        "largest tracking error after release and the recovery time with the "
+        "configured anti-windup and without it (limits kept); when 20 s is not "
+        "recovered, the longest stuck time that is, to 0.25 s. Jitter: the controller, "
+        "coefficients unchanged, run every 0.8 T, T and 1.2 T (least damping of the "
+        "sampled-data loop)."]
+    for v, fl in zip(rep.variants, rep.faults, strict=True):
+        if fl is not None:
+            fparas += [f"{v.label}: {n}" for n in fl.notes]
+    skipped = [v.label for v, fl in zip(rep.variants, rep.faults, strict=True) if fl is None]
+    if skipped:
+        fparas.append("Not run for " + ", ".join(skipped) + ".")
+    ffigs: tuple[tuple[str, str], ...] = ()
+    f0 = rep.faults[0]
+    if "stuck_actuator.png" in rep.files and f0 is not None and f0.stuck is not None:
+        st = f0.stuck
+        ffigs = (("stuck_actuator.png", f"{main.label}: {st.command} stuck at "
+                  f"{st.stuck_value:g} for {st.window[1] - st.window[0]:g} s from "
+                  f"{st.window[0]:g} s (shaded), with the configured anti-windup "
+                  f"({st.anti_windup}) and without it; the computed command below."),)
+    return Section("Faults", tuple(fparas), (ft,), ffigs, anchor="faults")
 
 
-def write_report(files: Mapping[str, bytes], out: Path, force: bool = False,
-                 _fail: Callable[[], None] | None = None) -> None:
-    """Write the report's files into ``out`` as a whole (the build's atomic writer).
-
-    Parameters
-    ----------
-    files : mapping
-        Plain file name -> bytes.
-    out : Path
-        Target directory (created with its parents).
-    force : bool
-        Replace a non-empty directory that cdmgen did not write.
-    """
-    write_tree(files, out, force, _fail=_fail, marker_text=MARKER_TEXT)
-
-
-__all__ = ["Report", "c_bit_exact", "c_in_the_loop", "make_report", "measure_cycles",
-           "write_report"]
+__all__ = ["FAULTS", "MARKER_TEXT", "Report", "c_bit_exact", "c_in_the_loop", "make_report",
+           "measure_cycles", "measure_wcet", "write_report"]

@@ -28,10 +28,10 @@ from ..verify.mission import _phase_figures, _Run
 from ..verify.mission_flight import MissionFlight, fly_mission
 from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
 from ..verify.mission_result import PhaseFigures
-from . import MARKER_TEXT
 from .figures import save
 from .page import Section, Table, num, render_html, render_markdown
 from .perturb import plan
+from .result import MARKER_TEXT
 from .study import Robust, robust
 from .variants import Variant
 
