@@ -234,8 +234,10 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     if isinstance(rep, MissionReport):  # a supervisor: the mission, per mode and phase
         rep.write(out, force=args.force)
-        sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n"
-                         f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
+        sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n")
+        for vd in rep.panel:
+            sys.stdout.write(f"  verdict {vd.design}: {vd.headline}\n")
+        sys.stdout.write(f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
         from .report.mission import c_bit_exact as mission_bit_exact
 
         if not mission_bit_exact(rep):

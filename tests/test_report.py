@@ -166,6 +166,25 @@ def test_verdicts_are_computed(rep: Report) -> None:
     assert f"the claim {word}" in rep.verdicts["pitch_rate"]
 
 
+def test_the_verdict_panel_of_every_design(rep: Report) -> None:
+    """One verdict per design, first on the page, each computed from its own evidence."""
+    panel = {vd.design: vd for vd in rep.panel}
+    assert list(panel) == [v.label for v in rep.variants]
+    status = {k: {c.label: c.status for c in vd.checks} for k, vd in panel.items()}
+    # the paper's loop loses half its corners at 100 Hz
+    assert status["r50_paper_gains"]["robustness (Monte Carlo)"] == "fail"
+    # each longitudinal design is one loop of the vehicle: not stable on the coupled model
+    for k in ("r50_hover_lon", "r50_paper_gains", "r50_lqr"):
+        assert status[k]["stable"] == "fail", k
+        assert panel[k].headline.startswith("NOT FIT TO FLY: stable"), panel[k].headline
+    for k, st in status.items():
+        assert st["bit-exact C in the loop"] == "pass" and st["wcet"] == "none", k
+    md = rep.files["summary.md"].decode()
+    assert md.index("## Verdict") < md.index("## Designs compared") < md.index("## Comparison")
+    for vd in rep.panel:
+        assert f"### {vd.design}\n\n**{vd.headline}**" in md
+
+
 def test_rank_and_claim_follow_the_numbers() -> None:
     good = {"settling": 2.0, "overshoot": 1.0, "sse": 0.0, "dist_peak": 0.1, "rise": 1.0,
             "recovery": 2.0, "least_damping": 0.8, "pm": 60.0}

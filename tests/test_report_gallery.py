@@ -36,7 +36,8 @@ def lat_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report") / "lat"
     r = run_cli("report", LAT, "-o", out, "--monte-carlo", str(MC), "--no-progress")
     assert r.code == 0, r.err
-    assert "wrote" in r.out and "Best by the numbers: r50_hover_lat" in r.out
+    assert "wrote" in r.out and "verdict r50_hover_lat: " in r.out
+    assert "Best by the numbers" not in r.out, "one design is ranked against nothing"
     return out
 
 
@@ -48,6 +49,19 @@ def lat_rep() -> Report:
 def _row(md: str, start: str) -> list[str]:
     line = next(ln for ln in md.splitlines() if ln.startswith(start))
     return [c.strip() for c in line.strip("|").split("|")]
+
+
+def _table(md: str, head: str) -> list[dict[str, str]]:
+    """The rows (column -> cell) of the Markdown table whose header line starts with head."""
+    lines = md.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith(head))
+    cols = [c.strip() for c in lines[i].strip("|").split("|")]
+    rows = []
+    for ln in lines[i + 2:]:
+        if not ln.startswith("|"):
+            break
+        rows.append(dict(zip(cols, (c.strip() for c in ln.strip("|").split("|")), strict=True)))
+    return rows
 
 
 def test_lateral_loop_report_has_a_figure_per_reference_and_loop(lat_dir: Path) -> None:
@@ -65,21 +79,30 @@ def test_lateral_loop_report_has_a_figure_per_reference_and_loop(lat_dir: Path) 
 def test_lateral_loop_metrics_per_loop_at_its_break_point(lat_dir: Path) -> None:
     """Per-loop rows with each loop's own margins (README: Several loops)."""
     md = (lat_dir / "summary.md").read_text()
-    lat = _row(md, "| r50_hover_lat | d_lat: v_ref |")
-    ped = _row(md, "| r50_hover_lat | d_ped: r_ref |")
-    head = _row(md, "| design | loop | coupling |")
-    col = {h: i for i, h in enumerate(head)}
-    assert lat[col["feedback"]] == "v, phi" and ped[col["feedback"]] == "r"
-    assert lat[col["phase margin [deg] @ [rad/s]"]].startswith("60.6 @")
-    assert ped[col["phase margin [deg] @ [rad/s]"]].startswith("64.5 @")
-    assert lat[col["stable loop gain (dB)"]].endswith("(-35.9 dB, +inf dB)")
-    assert ped[col["stable loop gain (dB)"]] == "(0, inf) = (-inf dB, +inf dB)"
-    assert lat[col["least damping"]] == "0.603" and ped[col["least damping"]] == "0.68"
-    assert lat[col["steady-state error"]] == "0" and ped[col["steady-state error"]] == "0"
-    assert lat[col["disturbance peak"]].endswith("ft/s")
-    assert ped[col["disturbance peak"]].endswith("rad/s")
+    resp = {r["loop"]: r for r in _table(md, "| design | loop | rise [s] |")}
+    loops = {r["loop"]: r for r in _table(md, "| design | loop | feedback |")}
+    assert set(resp) == set(loops) == {"d_lat: v_ref", "d_ped: r_ref"}
+    lat, ped = loops["d_lat: v_ref"], loops["d_ped: r_ref"]
+    assert lat["feedback"] == "v, phi" and ped["feedback"] == "r"
+    assert lat["phase margin [deg] @ [rad/s]"].startswith("60.6 @")
+    assert ped["phase margin [deg] @ [rad/s]"].startswith("64.5 @")
+    assert lat["stable loop gain (dB)"].endswith("(-35.9 dB, +inf dB)")
+    assert ped["stable loop gain (dB)"] == "(0, inf) = (-inf dB, +inf dB)"
+    assert lat["least damping"] == "0.603" and ped["least damping"] == "0.68"
+    assert "cycles/step" not in lat, "no cycles column without --wcet"
+    lat, ped = resp["d_lat: v_ref"], resp["d_ped: r_ref"]
+    assert lat["steady-state error"] == "0" and ped["steady-state error"] == "0"
+    assert lat["disturbance peak"].endswith("ft/s")
+    assert ped["disturbance peak"].endswith("rad/s")
     for r in (lat, ped):
-        assert 0 < float(r[col["settling 2 % [s]"]]) < 10
+        assert 0 < float(r["settling 2 % [s]"]) < 10
+    # the stability indices: their own (folded) table, one row per loop
+    gam = {r["loop"]: r for r in _table(md, "| design | loop | gamma_1, gamma_2, ... |")}
+    assert set(gam) == {"d_lat: v_ref", "d_ped: r_ref"}
+    assert all(len(r["gamma_1, gamma_2, ..."].split(", ")) >= 2 for r in gam.values())
+    page = (lat_dir / "index.html").read_text()
+    assert '<details><summary>Stability indices gamma_i of every design and loop</summary>' \
+        '<table id="gammas">' in page
     desc = _row(md, "| r50_hover_lat | r50_hover_lat.yaml |")
     assert desc[3] == "v/v_ref 1, r/r_ref 1" and desc[4] == "0.68" and desc[5] == "0.661"
 
@@ -174,6 +197,10 @@ def test_every_example_reports(path: Path, request: pytest.FixtureRequest) -> No
     assert [v.label for v in rep.variants] == [cfg.name]
     md = rep.files["summary.md"].decode()
     assert f"| {cfg.name} |" in md and "## Robustness" in md
+    # one design: its verdict panel, no ranking against itself
+    assert [vd.design for vd in rep.panel] == [cfg.name] and f"### {cfg.name}" in md
+    assert md.index("## Verdict") < md.index("## Design") < md.index("## Metrics")
+    assert "Best by the numbers" not in md and "## Comparison" not in md
     pngs = [n for n in rep.files if n.endswith(".png")]
     assert len(pngs) >= 4
     for name in pngs:

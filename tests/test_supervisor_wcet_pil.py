@@ -317,7 +317,46 @@ def test_report_of_a_supervisor(tmp_path: Path) -> None:
     assert "C in the loop, each mode's controller" in md
     png = (out / "mission.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
-    assert (out / "index.html").read_text().count("<table>") == 3
+    page = (out / "index.html").read_text()
+    assert page.count("<table>") == 3               # per phase, per mode, robustness
+    assert 'id="modes-table"' in page and page.count('class="verdict ') == 4
+    for mode in ("hover", "forward", "hover_q", "forward_q"):
+        # the verdict per mode: each mode of this case flies the longitudinal subsystem
+        # only, so on the vehicle's coupled model it is not stable (and the coupled corners
+        # are not either); the supervisor's wcet is cdmgen wcet's, not the report's
+        assert (f"verdict {mode}: NOT FIT TO FLY: stable, robustness (Monte Carlo) failed; "
+                "not checked: wcet") in r.out, r.out
+        assert f"### {mode}" in md
+
+
+def test_report_of_a_supervisor_fits_a_1300_px_window(sb: SupervisorBuild, tmp_path: Path
+                                                      ) -> None:
+    """The mission report in headless Chromium: no element wider than the window, the
+    verdict panel of every mode at the top, two to a row."""
+    from cdmgen.report.mission import make_mission_report
+
+    from .browser import WIDTH, chromium, open_details, open_page, overflow, require_browser
+
+    require_browser()
+    rep = make_mission_report(sb, monte_carlo=0, max_steps=400)
+    rep.write(tmp_path / "rep")
+    with chromium() as browser:
+        page = open_page(browser, tmp_path / "rep" / "index.html")
+        open_details(page)
+        width, wide = overflow(page)
+        assert width <= WIDTH and not wide, (width, wide[:10])
+        panels = page.evaluate("() => [...document.querySelectorAll('.verdict')].map(p => "
+                               "[p.querySelector('h3').textContent, "
+                               "p.getBoundingClientRect().toJSON()])")
+        assert [p[0] for p in panels] == [m.name for m in sb.ir.modes]
+        assert abs(panels[0][1]["top"] - panels[1][1]["top"]) < 1
+        assert page.evaluate("document.querySelector('h2').id") == "verdict"
+        # the page shows what the verdicts computed; none of them says fit to fly
+        rows = page.evaluate("() => [...document.querySelectorAll('.verdict tbody tr')].map("
+                             "r => [r.cells[0].textContent, r.className])")
+        want = [(c.label, c.status) for vd in rep.panel for c in vd.checks]
+        assert [tuple(r) for r in rows] == want and ("wcet", "none") in want
+    assert all(not vd.fit for vd in rep.panel)
 
 
 def test_mission_figure_lines_and_shading(sb: SupervisorBuild) -> None:

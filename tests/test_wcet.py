@@ -83,6 +83,24 @@ def test_cortex_m4f_json_has_the_keys_and_is_bit_exact(m4: tuple[Any, Path]) -> 
     assert d["stack_painted_bytes"] == d["stack_static_bytes"] == d["stack_bytes"] >= 0
 
 
+def test_the_report_verdict_reads_the_measurement(m4: tuple[Any, Path]) -> None:
+    """The report's wcet row: the figure when it ran, FAIL past the frame or off bit-exact."""
+    from dataclasses import replace
+
+    from cdmgen.report import verdict
+
+    wr = m4[0]
+    ok = verdict.wcet(wr, asked=True)
+    assert ok.status == verdict.PASS, ok
+    assert f"{wr.cycles_max:,} cycles per step at most on cortex-m4f" in ok.text
+    assert f"{100 * wr.frame_share:.2f} % of the 10 ms frame at 168 MHz" in ok.text
+    assert verdict.wcet(replace(wr, frame_share=1.02), asked=True).status == verdict.FAIL
+    off = verdict.wcet(replace(wr, bit_exact_on_target=False), asked=True)
+    assert off.status == verdict.FAIL and "DIFFERS" in off.text
+    assert verdict.wcet(None, asked=False).status == verdict.NONE
+    assert "not measured (no toolchain)" in verdict.wcet(None, True, "no toolchain").text
+
+
 def test_human_report_is_concise(m4: tuple[Any, Path]) -> None:
     r, _work = m4
     text = r.format_report()

@@ -24,16 +24,20 @@ from matplotlib.figure import Figure
 
 from ..build_supervisor import SupervisorBuild
 from ..codegen.writer import write_tree
+from ..config.supervisor import ModeSpec
+from ..verify.coupled import coupled_check
 from ..verify.mission import _phase_figures, _Run
 from ..verify.mission_flight import MissionFlight, fly_mission
 from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
 from ..verify.mission_result import PhaseFigures
+from . import verdict
 from .figures import save
 from .page import Section, Table, num, render_html, render_markdown
 from .perturb import plan
 from .result import MARKER_TEXT
 from .study import Robust, robust
 from .variants import Variant
+from .verdict import Verdict
 
 COLOURS = ("#dbe9f6", "#fde2c8", "#d8f0d2", "#f3d5e6", "#e6e0f5", "#f5f2c8")
 FIGURE = "mission.png"
@@ -62,6 +66,8 @@ class MissionReport:
         The figure's labelled lines' y data.
     verdicts : dict
         ``mission``: one sentence.
+    panel : list of Verdict
+        Each mode's verdict (the panel at the top of the page).
     """
 
     name: str
@@ -72,6 +78,7 @@ class MissionReport:
     files: dict[str, bytes] = field(default_factory=dict)
     plotted: dict[str, Any] = field(default_factory=dict)
     verdicts: dict[str, str] = field(default_factory=dict)
+    panel: list[Verdict] = field(default_factory=list)
 
     def write(self, directory: Any, force: bool = False) -> None:
         """Write the files into ``directory`` as a whole (the build's atomic writer)."""
@@ -208,6 +215,36 @@ def _robust_rows(rob: dict[str, Robust | None]) -> tuple[tuple[str, ...], ...]:
     return tuple(rows)
 
 
+def sup_modes(sb: SupervisorBuild) -> tuple[ModeSpec, ...]:
+    """The supervisor's mode specs, in mode order."""
+    sup = sb.config.supervisor
+    assert sup is not None
+    return tuple(sup.modes)
+
+
+WCET_NOTE = ("not run by the report: cdmgen wcet CONFIG measures the supervisor's step (every "
+             "mode and every switch) on the emulated Cortex-M4F.")
+
+
+def mode_panel(sb: SupervisorBuild, rob: dict[str, Robust | None]) -> list[Verdict]:
+    """Each mode's verdict: its controller stable, its robustness, its C in the loop.
+
+    The wcet row is not checked here (the supervisor's worst case is ``cdmgen wcet``'s).
+    """
+    sup = sb.config.supervisor
+    assert sup is not None
+    out = []
+    for m, res in zip(sup.modes, sb.modes, strict=True):
+        r = rob[m.name]
+        cc = coupled_check(res)
+        out.append(Verdict(m.name, (
+            verdict.stability(res, cc, "#modes"),
+            verdict.robustness(r, cc, "nothing perturbed", "#robustness-per-mode"),
+            verdict.c_in_the_loop(r, "#robustness-per-mode"),
+            verdict.Check("wcet", verdict.NONE, WCET_NOTE))))
+    return out
+
+
 def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
                         max_steps: int | None = None) -> MissionReport:
     """Fly, measure, study and write the supervisor's report in memory.
@@ -237,6 +274,7 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     rep.verdicts["mission"] = (f"mission: {fl.steps} steps, {len(fl.switches)} switches, modes "
                                f"visited {', '.join(n for n in names if per_mode[n]['share'])}")
     rep.verdicts["c_loop"] = c_in_the_loop(rob)
+    rep.panel = mode_panel(sb, rob)
     phase_t = Table(("phase", "from [s]", "to [s]", "max abs(u - u_ref)", "at the end",
                      "max abs(theta) [rad]", "max abs(phi) [rad]", "peak abs(command)", "modes"),
                     tuple((p.name, f"{p.start:g}", f"{p.end:g}", num(p.speed_error_max),
@@ -249,14 +287,29 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
                    tuple((n, f"{100 * f['share']:.1f} %", num(f["speed_error_max"]),
                           num(f["theta_max"]), num(f["phi_max"]), num(f["peak_command"]))
                          for n, f in per_mode.items()))
+    modes_t = Table(("mode", "condition", "least damping (continuous)",
+                     "sampled-data least damping", "spectral radius"),
+                    tuple((m.name, m.condition, num(float(res.design.analysis.least_damping)),
+                           num(float(res.check.least_damping)),
+                           f"{res.check.spectral_radius:.4f}")
+                          for m, res in zip(sup_modes(sb), sb.modes, strict=True)),
+                    ident="modes-table")
     rob_t = Table(("mode", "corners stable", "worst corner damping", "Monte Carlo stable",
                    "worst MC damping"), _robust_rows(rob))
     sections = [
+        Section("Verdict per mode", (
+            "One panel per mode's controller, as for a single controller: fit to fly only when "
+            "every check was made and passed; a failed check says NOT FIT TO FLY, a check "
+            "this report could not make says what is missing. Each row links to its "
+            "evidence.",), panels=tuple(vd.panel() for vd in rep.panel), anchor="verdict"),
         Section("Mission", (f"{fam.description}. Flown by the supervisor reference (cdmgen "
                             "verify proves the C equal to it bit for bit). Switches: " + sw
                             + ".",),
                 figures=((FIGURE, "speed, attitude and the commands; the active mode "
                                   "shaded"),)),
+        Section("Modes", ("Each mode's controller on its condition's plant: the continuous "
+                          "loop and the sampled-data loop (the discrete controller on the ZOH "
+                          "plant).",), tables=(modes_t,), anchor="modes"),
         Section("Metrics per phase", tables=(phase_t,)),
         Section("Metrics per mode", ("While the mode was active in the mission.",),
                 tables=(mode_t,)),

@@ -239,7 +239,7 @@ figcaption { font-size: 0.85em; color: #444; }
 pre { background: #f6f6f6; padding: 0.5em; font-size: 0.85em; white-space: pre-wrap;
       overflow-wrap: break-word; }
 details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #0645ad; }
-.verdicts { display: grid; grid-template-columns: repeat(auto-fit, minmax(380px, 1fr));
+.verdicts { display: grid; grid-template-columns: repeat(auto-fit, minmax(540px, 1fr));
             gap: 1em; }
 .verdict { min-width: 0; border: 2px solid #b58900; border-radius: 6px; padding: 0 1em;
            background: #fdf8e8; }
@@ -247,7 +247,7 @@ details { margin: 0.5em 0 1em; } summary { cursor: pointer; color: #0645ad; }
 .verdict.fail { border-color: #c62828; background: #fdf1f1; }
 .verdict h3 { margin: 0.6em 0 0.2em; } .verdict .headline { font-weight: bold; margin: 0.2em 0; }
 .verdict table { width: 100%; background: #fff; } .verdict td { text-align: left; }
-.verdict td.status { white-space: nowrap; }
+.verdict td.status { white-space: nowrap; width: 6em; } .verdict td:first-child { width: 9em; }
 tr.pass td.status { color: #2e7d32; } tr.fail td.status { color: #c62828; font-weight: bold; }
 tr.none td.status { color: #8a6d00; }
 """

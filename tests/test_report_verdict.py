@@ -1,0 +1,115 @@
+"""The report's verdict panel: each check computed from real designs, and able to fail.
+
+A design that is stable on its subsystem but not on the vehicle's coupled model (the d_lon
+loop of r50_hover_lon alone), the paper's loop that loses half its corners at 100 Hz
+(r50_paper_gains), a C tally with a lane that differs: each makes its row FAIL and the
+verdict NOT FIT TO FLY; the four-axis vehicle passes every check it can make.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cdmgen.build import BuildResult, build
+from cdmgen.config.core import load_config
+from cdmgen.report import verdict
+from cdmgen.report.perturb import plan
+from cdmgen.report.study import Robust, robust
+from cdmgen.report.variants import Variant
+from cdmgen.report.verdict import FAIL, NONE, PASS, Check, Verdict
+from cdmgen.verify.coupled import coupled_check
+
+from .conftest import EXAMPLES
+
+pytestmark = pytest.mark.xdist_group("report_verdict")
+
+
+@pytest.fixture(scope="module")
+def lon() -> BuildResult:
+    return build(load_config(EXAMPLES / "r50_hover_lon.yaml"))
+
+
+@pytest.fixture(scope="module")
+def paper() -> BuildResult:
+    return build(load_config(EXAMPLES / "r50_paper_gains.yaml"))
+
+
+def _study(res: BuildResult, mc: int, with_c: bool = False) -> Robust:
+    v = Variant(res.config.name, res.config.source.name, res.config, res)
+    r = robust(v, plan(res.config, [v], mc), with_c=with_c)
+    assert r is not None
+    return r
+
+
+def test_the_headline_follows_the_rows() -> None:
+    ok, bad, gap = (Check("a", PASS, "x"), Check("b", FAIL, "y"), Check("c", NONE, "z"))
+    assert Verdict("d", (ok, ok)).headline == "FIT TO FLY: all 2 checks passed"
+    assert Verdict("d", (ok, ok)).fit and Verdict("d", (ok,)).status == PASS
+    v = Verdict("d", (ok, bad, gap))
+    assert v.status == FAIL and not v.fit
+    assert v.headline == "NOT FIT TO FLY: b failed; not checked: c"
+    v = Verdict("d", (ok, gap))
+    assert v.status == NONE and not v.fit
+    assert v.headline == "NOT SHOWN FIT TO FLY: every check made passed; not checked: c"
+    p = Verdict("r50_hover_full", (ok, bad)).panel()
+    assert p.ident == "verdict-r50-hover-full" and p.status == FAIL
+    assert [(r.label, r.status) for r in p.rows] == [("a", PASS), ("b", FAIL)]
+    html = p.html()
+    assert '<div class="verdict fail" id="verdict-r50-hover-full">' in html
+    assert '<tr class="fail"><td>b</td><td class="status">FAIL</td><td>y</td></tr>' in html
+
+
+def test_a_loop_that_does_not_fly_the_vehicle_alone_is_not_stable(lon: BuildResult) -> None:
+    """r50_hover_lon is stable on the longitudinal subsystem, not on the coupled model."""
+    assert lon.design.analysis.stable and lon.check.stable
+    cc = coupled_check(lon, corners=False)
+    assert cc is not None and not cc.is_plant and not (cc.stable and cc.sampled_stable)
+    row = verdict.stability(lon, cc)
+    assert row.status == FAIL and "does not fly the vehicle alone" in row.text
+    # on its own subsystem (no coupled model given) the same loop passes
+    alone = verdict.stability(lon, None)
+    assert alone.status == PASS
+    assert f"least damping {lon.design.analysis.least_damping:.3g}" in alone.text
+
+
+def test_the_four_axis_vehicle_is_stable_on_its_coupled_model() -> None:
+    res = build(load_config(EXAMPLES / "r50_hover_full.yaml"))
+    cc = coupled_check(res)
+    assert cc is not None and cc.is_plant and cc.corners == 64
+    assert verdict.stability(res, cc).status == PASS
+    r = verdict.robustness(None, cc, "nothing perturbed")
+    # the coupled model's 64 corners are all stable, but no study ran: not checked
+    assert r.status == NONE and "coupled model: 64/64 corners stable" in r.text
+
+
+def test_the_papers_loop_fails_on_its_corners(lon: BuildResult, paper: BuildResult) -> None:
+    rp = _study(paper, 30)
+    ns = int(np.sum(rp.corner_stable))
+    assert 0 < ns < rp.corner_stable.size
+    row = verdict.robustness(rp, None)
+    assert row.status == FAIL
+    assert f"corners {ns}/{rp.corner_stable.size} stable" in row.text
+    frac = float(np.mean(rp.mc_stable))
+    assert f"Monte Carlo {100 * frac:.2f} % of 30 plants stable" in row.text
+    rl = _study(lon, 30)
+    assert bool(np.all(rl.corner_stable)) and bool(np.all(rl.mc_stable))
+    assert verdict.robustness(rl, None).status == PASS
+    # no Monte Carlo draw: the corners alone do not make the row pass
+    assert verdict.robustness(_study(lon, 0), None).status == NONE
+
+
+def test_the_c_in_the_loop_row_fails_on_a_lane_that_differs(lon: BuildResult) -> None:
+    r = _study(lon, 4, with_c=True)
+    assert r.c_tally is not None and r.c_tally.bit_exact
+    row = verdict.c_in_the_loop(r)
+    assert row.status == PASS and f"{r.c_tally.lanes:,} closed-loop runs" in row.text
+    r.c_tally = dataclasses.replace(r.c_tally, mismatched=1, examples=["lane 3 step 7"])
+    row = verdict.c_in_the_loop(r)
+    assert row.status == FAIL and "DIFFER" in row.text and "lane 3 step 7" in row.text
+    # the float64 loop model ran instead of the C: not checked, and why
+    r0 = _study(lon, 4, with_c=False)
+    assert verdict.c_in_the_loop(r0).status == NONE
+    assert verdict.c_in_the_loop(None).status == NONE
