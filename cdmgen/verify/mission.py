@@ -386,11 +386,14 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                   for t in ir.transitions)
     figs = _phase_figures(sb, run, family) if run.y else []
     failures = mission_failures(sb, run, figs)
+    reqs = tuple((m.name, res.requirements) for m, res in zip(ir.modes, sb.modes, strict=True)
+                 if res.requirements is not None)
+    failures += [w for name, o in reqs for w in o.warnings(f"mode {name}: ")]
     return MissionResult(ir.name, ir.dtype, where, selftest, run.steps, run.bit_exact,
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode), rate_limit=run.rate)
+                         tuple(per_mode), rate_limit=run.rate, requirements=reqs)
 
 
 __all__ = ["MissionResult", "Switch", "c_snapshot", "fly", "mission_failures", "ref_snapshot",

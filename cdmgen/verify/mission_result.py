@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..design.requirements import Outcome
 from .mission_rate import RateFigures
 
 
@@ -91,13 +92,15 @@ class MissionResult:
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
+    requirements: tuple[tuple[str, Outcome], ...] = ()   # per mode, its sampled-data loop's
 
     @property
     def passed(self) -> bool:
-        """True when every check passed."""
+        """True when every check passed (every mode's requirements met too)."""
         return (self.selftest == 0 and self.bit_exact and not self.failures
                 and all(s.bit_exact for s in self.mode_scenarios)
-                and bool(self.mode_scenarios))
+                and bool(self.mode_scenarios)
+                and all(o.met for _m, o in self.requirements))
 
     @property
     def ok(self) -> bool:
@@ -145,6 +148,9 @@ def format_mission(r: MissionResult) -> str:
     for ms in r.mode_scenarios:
         lines.append(f"  mode {ms.mode:<10} {ms.name:<26} {ms.steps:>6} steps  bit-exact "
                      f"{'yes' if ms.bit_exact else 'NO: ' + ms.first_mismatch}")
+    for mode, outcome in r.requirements:
+        lines += [f"  mode {mode}: {x.strip()}" if i == 0 else x
+                  for i, x in enumerate(outcome.table())]
     for note in r.notes:
         lines.append(f"  note: {note}")
     for fl in r.failures:
