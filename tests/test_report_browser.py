@@ -99,8 +99,13 @@ def test_verdict_panels_at_the_top_the_lqr_beside_it(page: Any, full: tuple[Repo
                          "table.checks tbody tr')].map(r => [r.cells[0].textContent, "
                          "r.className, r.cells[2].textContent])")
     labels = [r[0] for r in rows]
-    assert labels[:3] == ["stable", "robustness (Monte Carlo)", "bit-exact C in the loop"]
-    assert "wcet" in labels
+    assert labels == ["stable", "requirements", "robustness (Monte Carlo)",
+                      "bit-exact C in the loop", "wcet"]
+    req = rows[1][2]
+    out = rep.variants[0].build.requirements
+    assert out is not None and f"all {len(out.results)} met" in req
+    # the config states its own (interim) values: the row says how MIL-F-9490D would fare
+    assert "against MIL-F-9490D default (-6 .. +6 dB, >= 45 deg)" in req and "would NOT" in req
     mc = next(r for r in rows if r[0].startswith("robustness"))
     assert f"% of {MC} plants stable" in mc[2] and "corners" in mc[2]
     assert next(r for r in rows if r[0] == "bit-exact C in the loop")[1] == "pass"
@@ -128,3 +133,34 @@ def test_the_tables_are_present_and_long_lists_fold(page: Any) -> None:
     assert len(heights) == 8 and max(heights) < 40, heights
     # "best by the numbers" with two designs
     assert "Best by the numbers: " in page.content()
+
+
+def test_the_margins_table_has_a_row_per_command(page: Any, full: tuple[Report, Path]) -> None:
+    """Gain, phase, delay and disk margin of every command, nominal and the worst corner."""
+    head = page.evaluate("() => [...document.querySelectorAll('#margins-table thead th')]"
+                         ".map(h => h.textContent)")
+    assert head == ["design", "command", "gain margin [dB]", "worst corner",
+                    "phase margin [deg]", "worst corner", "delay margin [s]", "worst corner",
+                    "disk margin", "worst corner"]
+    rows = page.evaluate("() => [...document.querySelectorAll('#margins-table tbody tr')]"
+                         ".map(r => [...r.cells].map(c => c.textContent))")
+    rep = full[0]
+    for v in rep.variants:
+        m = v.build.margins
+        assert m is not None and len(m.corners) == 64
+        mine = [r for r in rows if r[0] == v.label]
+        assert [r[1] for r in mine] == ["d_lon", "d_col", "d_lat", "d_ped",
+                                        "all inputs at once"]
+        worst = m.worst()["inputs"]
+        for r, b in zip(mine, m.nominal.inputs, strict=False):
+            # every cell is the build's own figure (3 significant digits)
+            assert r[4] == f"{b.phase_deg:.3g}" and r[5] == f"{worst[b.name]['phase_deg']:.3g}"
+            assert r[8].startswith(f"{b.disk_alpha:.3g} (+/-")
+            assert r[6] == (f"{b.delay_s:.3g}" if b.delay_s is not None else "unbounded")
+        assert mine[-1][8].startswith(f"{m.nominal.input_disk.alpha:.3g} (+/-")
+    box = page.evaluate("document.getElementById('margins-table').getBoundingClientRect()"
+                        ".right")
+    assert box <= WIDTH
+    # the requirements row of each panel links to it
+    assert page.evaluate("document.querySelector('#verdict-r50-hover-full a[href=\"#margins\"]')"
+                         " !== null")

@@ -22,7 +22,7 @@ from cdmgen.report.variants import Variant
 from cdmgen.report.verdict import FAIL, NONE, PASS, Check, Verdict
 from cdmgen.verify.coupled import coupled_check
 
-from .conftest import EXAMPLES
+from .conftest import CASES, EXAMPLES
 
 pytestmark = pytest.mark.xdist_group("report_verdict")
 
@@ -75,8 +75,43 @@ def test_a_loop_that_does_not_fly_the_vehicle_alone_is_not_stable(lon: BuildResu
     assert f"least damping {lon.design.analysis.least_damping:.3g}" in alone.text
 
 
-def test_the_four_axis_vehicle_is_stable_on_its_coupled_model() -> None:
-    res = build(load_config(EXAMPLES / "r50_hover_full.yaml"))
+@pytest.fixture(scope="module")
+def full() -> BuildResult:
+    return build(load_config(EXAMPLES / "r50_hover_full.yaml"))
+
+
+def test_a_fragile_vehicle_misses_its_requirements() -> None:
+    """The four-axis design against MIL-F-9490D's default: d_lon and d_lat miss it."""
+    res = build(load_config(CASES / "fragile_vehicle.yaml"))
+    out = res.requirements
+    assert out is not None and not out.met
+    row = verdict.requirements(res, "fragile")
+    assert row.status == FAIL
+    assert row.text.startswith(f"{len(out.unmet)} of {len(out.results)} NOT met "
+                               "(MIL-F-9490D default; on the sampled-data")
+    assert "phase margin at d_lon" in row.text and "short by" in row.text
+    # the folded table: every requirement against its figure, the unmet ones NOT MET
+    (table,) = row.details[0].tables
+    assert len(table.rows) == len(out.results)
+    assert sum("NOT MET" in r[5] for r in table.rows) == len(out.unmet)
+
+
+def test_a_config_that_states_its_own_values_is_shown_the_default(full: BuildResult,
+                                                                  lon: BuildResult) -> None:
+    out = full.requirements
+    assert out is not None and out.met
+    row = verdict.requirements(full, "r50_hover_full")
+    assert row.status == PASS and row.text.startswith(f"all {len(out.results)} met (the "
+                                                      "config's values;")
+    assert "against MIL-F-9490D default (-6 .. +6 dB, >= 45 deg)" in row.text
+    assert "would NOT be met" in row.text
+    # a single-input loop has no default requirement: nothing to check, and it says so
+    one = verdict.requirements(lon, "r50_hover_lon")
+    assert one.status == NONE and "none in force" in one.text
+
+
+def test_the_four_axis_vehicle_is_stable_on_its_coupled_model(full: BuildResult) -> None:
+    res = full
     cc = coupled_check(res)
     assert cc is not None and cc.is_plant and cc.corners == 64
     assert verdict.stability(res, cc).status == PASS

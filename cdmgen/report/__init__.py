@@ -312,6 +312,7 @@ def _panel(rep: Report, wcet: str | None, wcet_notes: list[str]) -> list[Verdict
                      if n.startswith(f"{v.label}: ")), "")
         out.append(Verdict(v.label, (
             verdict.stability(v.build, cc, "#designs"),
+            verdict.requirements(v.build, v.label, "#margins"),
             verdict.robustness(r, cc, why, "#robustness"),
             verdict.c_in_the_loop(r, "#robustness"),
             verdict.wcet(rep.wcet.get(v.label), bool(wcet), note, "#wcet" if wcet else ""))))
@@ -323,7 +324,9 @@ VERDICT_TEXT = (
     "a failed check says NOT FIT TO FLY, a check this report could not make says what is "
     "missing and how to get it. Each check links to its evidence further down: stable (the "
     "continuous loop, the sampled-data loop with the discrete controller and the ZOH plant, "
-    "and the vehicle's coupled model when the design is on a subsystem of it), robustness "
+    "and the vehicle's coupled model when the design is on a subsystem of it), the "
+    "requirements of the finished vehicle (each margin against its requirement, nominal and "
+    "on the worst corner; the table folded under the panel), robustness "
     "(every corner and every Monte Carlo plant stable; the fraction stable is the figure), "
     "bit-exact C in the loop (the study's time responses run with the generated C, every lane "
     "compared bit for bit with the reference) and the worst case on the target (with --wcet).")
@@ -353,6 +356,9 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
         + ("" if len(rep.variants) > 1 else " No other design is compared (report.compare "
            "names designs on the same plant to show beside it)."),), (desc,),
         anchor="designs"))
+    margins = _margins_section(rep)
+    if margins is not None:
+        sections.append(margins)
     model = _model_notes(rep)
     if model:
         sections.append(Section("Model", tuple(model)))
@@ -405,6 +411,32 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
     title = f"cdmgen report: {rep.name}"
     rep.files["index.html"] = render_html(title, sections).encode()
     rep.files["summary.md"] = render_markdown(title, sections).encode()
+
+
+def _margins_section(rep: Report) -> Section | None:
+    """The margins of the finished vehicle at every command, nominal and worst corner."""
+    mt = tables.margins_table(rep)
+    if mt is None:
+        return None
+    loops = []
+    for v in rep.variants:
+        m = v.build.margins
+        if m is not None:
+            amounts = ", ".join(f"{n} +/-{100 * a:g} %" for n, a in m.parameters)
+            loops.append(f"{v.label}: the {m.loop} loop"
+                         + (f"; worst over its {len(m.corners)} corners ({amounts})"
+                            if m.corners else "; no perturbation corners"))
+    return Section("Margins", (
+        "The margins of the finished vehicle, as the build computes them: the sampled-data "
+        "loop as it runs (the ZOH plant, the controller with the coefficients the target "
+        "type rounds it to), broken at each plant input with every other loop closed (loop "
+        "at a time): the stable gain interval, the phase margin (the smallest phase change "
+        "that destabilizes), the delay margin (the least added delay that destabilizes) and "
+        "the balanced disk margin with the gain and phase it guarantees, each on the "
+        "nominal plant and the worst over the perturbation corners; with several commands "
+        "the multi-loop disk margin, every input perturbed at once (a guaranteed mu upper "
+        "bound). The requirements in the verdict are checked on these figures.",
+        *(f"{line}." for line in loops)), (mt,), anchor="margins")
 
 
 def _figure_sections(rep: Report, multi: bool) -> list[Section]:

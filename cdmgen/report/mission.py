@@ -30,7 +30,7 @@ from ..verify.mission import _phase_figures, _Run
 from ..verify.mission_flight import MissionFlight, fly_mission
 from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
 from ..verify.mission_result import PhaseFigures
-from . import verdict
+from . import tables, verdict
 from .figures import save
 from .page import Section, Table, num, render_html, render_markdown
 from .perturb import plan
@@ -239,10 +239,26 @@ def mode_panel(sb: SupervisorBuild, rob: dict[str, Robust | None]) -> list[Verdi
         cc = coupled_check(res)
         out.append(Verdict(m.name, (
             verdict.stability(res, cc, "#modes"),
+            verdict.requirements(res, m.name, "#margins"),
             verdict.robustness(r, cc, "nothing perturbed", "#robustness-per-mode"),
             verdict.c_in_the_loop(r, "#robustness-per-mode"),
             verdict.Check("wcet", verdict.NONE, WCET_NOTE))))
     return out
+
+
+def _margins(sb: SupervisorBuild) -> list[Section]:
+    """Each mode's margins at every command, nominal and the worst corner (none: [])."""
+    rows = [row for m, res in zip(sup_modes(sb), sb.modes, strict=True)
+            if res.margins is not None for row in tables.margin_rows(m.name, res.margins)]
+    if not rows:
+        return []
+    return [Section("Margins per mode", (
+        "Each mode's sampled-data loop as it runs, broken at each plant input with every other "
+        "loop closed: the stable gain interval, the phase, delay and balanced disk margins, "
+        "nominal and the worst over the perturbation corners, and the multi-loop disk margin "
+        "(as for a single controller). Each mode's requirements in the verdict are checked "
+        "on these figures.",), (Table(("mode", *tables.MARGIN_HEAD[1:]), tuple(rows),
+                                      ident="margins-table"),), anchor="margins")]
 
 
 def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
@@ -310,6 +326,7 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
         Section("Modes", ("Each mode's controller on its condition's plant: the continuous "
                           "loop and the sampled-data loop (the discrete controller on the ZOH "
                           "plant).",), tables=(modes_t,), anchor="modes"),
+        *_margins(sb),
         Section("Metrics per phase", tables=(phase_t,)),
         Section("Metrics per mode", ("While the mode was active in the mission.",),
                 tables=(mode_t,)),

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ..design import Design
+from ..design.margins import VehicleMargins, disk_gain_db, disk_phase_deg
 from ..text import fmt_complex, fmt_poly
 from ..verify import JitterPoint
 from .page import Table, db, num
@@ -97,6 +98,74 @@ def gamma_table(rep: Report) -> Table:
                          gammas(v, lr.index if len(n.loops) > 1 else None)))
     return Table(("design", *(("loop",) if multi else ()), "gamma_1, gamma_2, ..."),
                  tuple(rows), ident="gammas")
+
+
+def _gain(lo: float | None, hi: float | None) -> str:
+    a = "-inf" if lo is None else f"{lo:.3g}"
+    b = "+inf" if hi is None else f"{hi:+.3g}"
+    return f"{a} .. {b}"
+
+
+def _fig(x: float | None, digits: int = 3) -> str:
+    return "unbounded" if x is None else f"{x:.{digits}g}"
+
+
+def _disk(alpha: float | None) -> str:
+    """``0.133 (+/-1.16 dB, +/-7.6 deg)``: a balanced disk and what it guarantees."""
+    if alpha is None:
+        return "unbounded"
+    g = disk_gain_db(alpha)
+    return (f"{alpha:.3g} (+/-{'inf' if g is None else f'{g:.3g}'} dB, "
+            f"+/-{disk_phase_deg(alpha):.3g} deg)")
+
+
+def margin_rows(label: str, m: VehicleMargins) -> list[tuple[str, ...]]:
+    """The margins table's rows of one design (or mode): one per command, then multi-loop."""
+    nom = m.nominal
+    worst = m.worst() if m.corners else {}
+    rows: list[tuple[str, ...]] = []
+    for b in nom.inputs:
+        w = worst.get("inputs", {}).get(b.name)
+        if not nom.stable:
+            nominal: tuple[str, ...] = ("unstable",) * 4
+        else:
+            nominal = (_gain(*b.gain_db), _fig(b.phase_deg), _fig(b.delay_s),
+                       _disk(b.disk_alpha))
+        corner: tuple[str, ...] = ((_gain(*w["gain_db"]), _fig(w["phase_deg"]),
+                                    _fig(w["delay_s"]), _disk(w["disk_alpha"]))
+                                   if w else ("n/a",) * 4)
+        rows.append((label, b.name, nominal[0], corner[0], nominal[1], corner[1], nominal[2],
+                     corner[2], nominal[3], corner[3]))
+    if len(nom.inputs) > 1:
+        ml = worst.get("multiloop_disk_alpha") if worst else None
+        rows.append((label, "all inputs at once", *("",) * 6,
+                     _disk(nom.input_disk.alpha) if nom.stable else "unstable",
+                     _disk(ml) if worst else "n/a"))
+    return rows
+
+
+#: The margins table's columns (the first names the design, or the mode).
+MARGIN_HEAD = ("design", "command", "gain margin [dB]", "worst corner", "phase margin [deg]",
+               "worst corner", "delay margin [s]", "worst corner", "disk margin",
+               "worst corner")
+
+
+def margins_table(rep: Report) -> Table | None:
+    """Each design's margins at every command, nominal and the worst corner (None: none).
+
+    One row per command: the loop broken at that plant input with every other loop closed
+    (the sampled-data loop as it runs): the stable gain interval [dB], the phase margin
+    [deg], the delay margin [s] and the balanced disk margin, each nominal and the worst
+    over the perturbation corners; with several commands a row for the multi-loop disk
+    margin (every input perturbed at once).
+    """
+    rows = []
+    for v in rep.variants:
+        if v.build.margins is not None:
+            rows += margin_rows(v.label, v.build.margins)
+    if not rows:
+        return None
+    return Table(MARGIN_HEAD, tuple(rows), ident="margins-table")
 
 
 def wcet_table(rep: Report) -> Table | None:
@@ -253,6 +322,7 @@ def least_damped(v: Variant) -> list[complex]:
     return [z for z in ps if abs(z - worst) < 1e-12 or abs(z - worst.conjugate()) < 1e-12]
 
 
-__all__ = ["corner_table", "dc_cell", "err_cell", "faults_table", "gamma_table", "gammas",
-           "jitter_cell", "least_damped", "loop_table", "multi_loop", "polynomials",
-           "response_table", "robust_table", "secs", "tiny", "wcet_table"]
+__all__ = ["MARGIN_HEAD", "corner_table", "dc_cell", "err_cell", "faults_table",
+           "gamma_table", "gammas", "jitter_cell", "least_damped", "loop_table", "margin_rows",
+           "margins_table", "multi_loop", "polynomials", "response_table", "robust_table",
+           "secs", "tiny", "wcet_table"]

@@ -7,8 +7,9 @@ evidence and linked to the section that holds it:
   the ZOH plant) and, when the design's plant is a subsystem of a built-in vehicle, the
   same controller on the vehicle's coupled model;
 - *requirements*: the ``requirements`` of the finished vehicle (margins at every input
-  break, multi-loop disk margin, least damping, nominal and on the worst corner), each
-  figure against its requirement;
+  break, multi-loop disk margin, least damping, nominal and on the worst corner), checked by
+  the build on the sampled-data loop as it runs (``BuildResult.requirements``, what
+  ``cdmgen verify`` fails on), each figure against its requirement in a folded table;
 - *robustness*: every perturbation corner and every Monte Carlo plant stable (the fraction
   stable is the figure), and the coupled model's corners when verify checks them;
 - *bit-exact C in the loop*: the time responses of the study ran with the generated C, every
@@ -28,9 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..build import BuildResult
+from ..config.requirements import RequirementsSpec
+from ..design.requirements import MIL_F_9490D, UNITS, WHAT, Outcome, Result, check, resolve
 from ..verify.coupled import CoupledCheck
 from ..wcet.result import WcetResult
-from .page import Details, Panel, PanelRow, num, slug
+from .page import Details, Panel, PanelRow, Table, num, slug
 from .study import Robust
 
 PASS, FAIL, NONE = "pass", "fail", "none"
@@ -145,6 +148,104 @@ def stability(res: BuildResult, coupled: CoupledCheck | None, href: str = "") ->
     return Check("stable", PASS if ok else FAIL, "; ".join(parts) + ".", href)
 
 
+def outcome_text(r: Result) -> str:
+    """``met by 2.5 deg`` / ``NOT MET, short by 35.5 deg``, with the worst corner."""
+    u = UNITS[r.requirement.key]
+    out = "met" if r.met else "NOT MET"
+    if r.by is not None:
+        out += f" by {r.by:.3g}{u}" if r.met else f", short by {-r.by:.3g}{u}"
+    if r.corner:
+        out += f" (at {r.corner})"
+    return out
+
+
+def _result_line(r: Result) -> str:
+    q = r.requirement
+    where = f"{r.where} (worst corner)" if q.scope == "corners" else r.where
+    return f"{WHAT[q.key]} at {where}: {r.figure_text}, required {q.text}, {outcome_text(r)}"
+
+
+def requirement_table(out: Outcome, design: str) -> Table:
+    """Each requirement in force against its figure (the panel's folded evidence)."""
+    return Table(("requirement", "scope", "where", "required", "figure", "result", "source"),
+                 tuple((WHAT[r.requirement.key], r.requirement.scope, r.where,
+                        r.requirement.text, r.figure_text, outcome_text(r),
+                        r.requirement.source) for r in out.results),
+                 ident=f"requirements-{slug(design)}")
+
+
+def _sources(out: Outcome) -> str:
+    """Where the requirements come from: the config's values, MIL-F-9490D's default, both."""
+    src = {"config" if q.source.startswith("config") else q.source for q in out.requirements}
+    return " and ".join(sorted(("the config's values" if s == "config" else s) for s in src))
+
+
+def _against_default(res: BuildResult, out: Outcome) -> str:
+    """What MIL-F-9490D's default would say where the config states its own values."""
+    if res.margins is None or all(not q.source.startswith("config") for q in out.requirements):
+        return ""
+    n_inputs = len(res.controller.commands)
+    default = check(resolve(RequirementsSpec(), n_inputs), res.margins)
+    if not default.results:
+        return ""
+    bad = len(default.unmet)
+    what = ", ".join(sorted({q.text for q in default.requirements}))
+    return (f"; against {MIL_F_9490D} ({what}) {bad} of {len(default.results)} would NOT be "
+            "met" if bad else f"; {MIL_F_9490D} ({what}) is met too")
+
+
+def requirements(res: BuildResult, design: str, href: str = "") -> Check:
+    """The ``requirements`` of the finished vehicle, each figure against its requirement.
+
+    Parameters
+    ----------
+    res : BuildResult
+        The build: its requirements checked on its sampled-data loop's margins
+        (``requirements``, None when the margins were not computed) and the margins.
+    design : str
+        The design's label (names the folded table).
+    href : str
+        Where the evidence is (the margins table).
+
+    Notes
+    -----
+    Where the config states its own values for a plant with several inputs, the row also
+    says how the same margins fare against MIL-F-9490D's default (+/-6 dB, 45 deg at every
+    input break): the status is the config's, the reader sees both.
+    """
+    label = "requirements"
+    out = res.requirements
+    if out is None:
+        return Check(label, NONE, "the margins of the finished vehicle were not computed "
+                     "for this design (see the notes).", href)
+    if not out.requirements:
+        return Check(label, NONE, "none in force: a single-input loop has no default; the "
+                     "config's requirements section states them.", href)
+    n, unmet = len(out.results), out.unmet
+    where = f"on the {out.loop} loop" + (f", nominal and the worst of {out.corners} corners"
+                                         if out.corners else ", nominal")
+    tail = _against_default(res, out)
+    details = (Details(f"{design}: each requirement against its figure ({n - len(unmet)} of "
+                       f"{n} met)", tables=(requirement_table(out, design),)),)
+    if unmet:
+        # the worst miss of each kind of requirement (their units differ)
+        worst: dict[str, Result] = {}
+        for r in unmet:
+            w = worst.get(r.requirement.key)
+            if w is None or (r.by is not None and (w.by is None or r.by < w.by)):
+                worst[r.requirement.key] = r
+        shown = "; ".join(_result_line(r) for r in worst.values())
+        more = (f"; {len(unmet) - len(worst)} more in the table" if len(unmet) > len(worst)
+                else "")
+        return Check(label, FAIL, f"{len(unmet)} of {n} NOT met ({_sources(out)}; {where}): "
+                     f"{shown}{more}{tail}.", href, details)
+    bounded = [r for r in out.results if r.by is not None]
+    least = min(bounded, key=lambda r: r.by if r.by is not None else 0.0) if bounded else None
+    return Check(label, PASS, f"all {n} met ({_sources(out)}; {where})"
+                 + (f"; least slack: {_result_line(least)}" if least is not None else "")
+                 + tail + ".", href, details)
+
+
 def robustness(r: Robust | None, coupled: CoupledCheck | None, why_not: str = "",
                href: str = "") -> Check:
     """Every corner and every Monte Carlo plant stable; the fraction stable is the figure.
@@ -244,5 +345,5 @@ def wcet(wr: WcetResult | None, asked: bool, note: str = "", href: str = "") -> 
     return Check("wcet", PASS if ok else FAIL, fig + ".", href)
 
 
-__all__ = ["FAIL", "NONE", "PASS", "Check", "Verdict", "c_in_the_loop", "robustness",
-           "stability", "wcet"]
+__all__ = ["FAIL", "NONE", "PASS", "Check", "Verdict", "c_in_the_loop", "outcome_text",
+           "requirement_table", "requirements", "robustness", "stability", "wcet"]
