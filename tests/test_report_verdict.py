@@ -148,3 +148,15 @@ def test_the_c_in_the_loop_row_fails_on_a_lane_that_differs(lon: BuildResult) ->
     r0 = _study(lon, 4, with_c=False)
     assert verdict.c_in_the_loop(r0).status == NONE
     assert verdict.c_in_the_loop(None).status == NONE
+
+
+def test_the_four_axis_report_compares_its_lqr_on_the_same_plant() -> None:
+    """report.compare of r50_hover_full names the LQR + Kalman design of the same plant."""
+    from cdmgen.report.variants import load_variants
+
+    cfg = load_config(EXAMPLES / "r50_hover_full.yaml")
+    assert cfg.report.compare == ("r50_hover_full_lqr.yaml",)
+    lqr = load_config(EXAMPLES / cfg.report.compare[0])
+    assert lqr.plant == cfg.plant and lqr.design.loops[0].method == "lqr"
+    alone = dataclasses.replace(cfg, report=dataclasses.replace(cfg.report, compare=()))
+    assert [v.label for v in load_variants(alone)] == ["r50_hover_full"]
