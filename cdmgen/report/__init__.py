@@ -47,28 +47,35 @@ FAULTS = ("all", "main", "none")
 
 
 def measure_wcet(variants: list[Variant], target: str
-                 ) -> tuple[dict[str, WcetResult | None], list[str]]:
+                 ) -> tuple[dict[str, WcetResult | None], dict[str, str]]:
     """The worst case of every variant's step, by :func:`cdmgen.wcet.measure`.
 
-    Slow (about a minute per design on the emulated Cortex-M4F); a failure is a note (and
-    that variant's result None).
+    Slow (about a minute per design on the emulated Cortex-M4F).
+
+    Returns
+    -------
+    results : dict
+        Variant label -> its measurement (None when it failed).
+    errors : dict
+        Variant label -> why its measurement failed (the first line of the error).
     """
     out: dict[str, WcetResult | None] = {}
-    notes = []
+    errors: dict[str, str] = {}
     for v in variants:
         try:
             out[v.label] = measure(v.build, target)
         except CdmgenError as err:
             out[v.label] = None
-            notes.append(f"{v.label}: wcet not measured ({str(err).splitlines()[0]})")
-    return out, notes
+            errors[v.label] = str(err).splitlines()[0]
+    return out, errors
 
 
 def measure_cycles(variants: list[Variant], target: str) -> tuple[dict[str, float | None],
                                                                      list[str]]:
     """Cycles (or host instructions) per step of every variant (see :func:`measure_wcet`)."""
-    res, notes = measure_wcet(variants, target)
-    return {k: _cycles(w) for k, w in res.items()}, notes
+    res, errors = measure_wcet(variants, target)
+    return ({k: _cycles(w) for k, w in res.items()},
+            [f"{k}: wcet not measured ({e})" for k, e in errors.items()])
 
 
 def _cycles(wr: WcetResult | None) -> float | None:
@@ -146,13 +153,13 @@ def make_report(cfg: Config, monte_carlo: int | None = None, wcet: str | None = 
         else:
             rep.faults.append(None)
     fbar.close()
-    notes: list[str] = []
+    errors: dict[str, str] = {}
     if wcet:
-        rep.wcet, notes = measure_wcet(variants, wcet)
+        rep.wcet, errors = measure_wcet(variants, wcet)
         rep.cycles = {k: _cycles(w) for k, w in rep.wcet.items()}
     rep.coupled = [coupled_check(v.build) for v in variants]
     _draw(rep)
-    _write_text(rep, wcet, notes)
+    _write_text(rep, wcet, errors)
     return rep
 
 
@@ -303,19 +310,18 @@ def _fig(rep: Report, number: int) -> str:
     return f" (Fig. {number})" if isinstance(spec, BuiltinPlant) and spec.model == "r50" else ""
 
 
-def _panel(rep: Report, wcet: str | None, wcet_notes: list[str]) -> list[Verdict]:
+def _panel(rep: Report, wcet: str | None, errors: dict[str, str]) -> list[Verdict]:
     """Each design's verdict, from the report's own evidence."""
     out = []
     why = "; ".join(rep.study.notes) or "nothing perturbed"
     for v, r, cc in zip(rep.variants, rep.robust, rep.coupled, strict=True):
-        note = next((n.split("(", 1)[-1].rstrip(")") for n in wcet_notes
-                     if n.startswith(f"{v.label}: ")), "")
         out.append(Verdict(v.label, (
             verdict.stability(v.build, cc, "#designs"),
             verdict.requirements(v.build, v.label, "#margins"),
             verdict.robustness(r, cc, why, "#robustness"),
             verdict.c_in_the_loop(r, "#robustness"),
-            verdict.wcet(rep.wcet.get(v.label), bool(wcet), note, "#wcet" if wcet else ""))))
+            verdict.wcet(rep.wcet.get(v.label), bool(wcet), errors.get(v.label, ""),
+                         "#wcet" if wcet else ""))))
     return out
 
 
@@ -332,9 +338,9 @@ VERDICT_TEXT = (
     "compared bit for bit with the reference) and the worst case on the target (with --wcet).")
 
 
-def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
+def _write_text(rep: Report, wcet: str | None, errors: dict[str, str]) -> None:
     rep.verdicts = _verdicts(rep)
-    rep.panel = _panel(rep, wcet, extra_notes)
+    rep.panel = _panel(rep, wcet, errors)
     main = rep.variants[0]
     multi = tables.multi_loop(rep)
     sections: list[Section] = [Section("Verdict", (VERDICT_TEXT,),
@@ -400,7 +406,7 @@ def _write_text(rep: Report, wcet: str | None, extra_notes: list[str]) -> None:
             "vectors and random vectors, its share of one control frame (target.cpu_hz and "
             "target.rate_hz), the stack, and whether the target's step was bit-exact with "
             "the reference.",), (wt,), anchor="wcet"))
-    notes = [*extra_notes]
+    notes = [f"{k}: wcet not measured ({e})" for k, e in errors.items()]
     for v in rep.variants:
         notes += [f"{v.label}: {w}" for w in v.build.warnings]
     if not wcet:
