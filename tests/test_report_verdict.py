@@ -132,6 +132,12 @@ def test_the_papers_loop_fails_on_its_corners(lon: BuildResult, paper: BuildResu
     rl = _study(lon, 30)
     assert bool(np.all(rl.corner_stable)) and bool(np.all(rl.mc_stable))
     assert verdict.robustness(rl, None).status == PASS
+    # on the coupled model the loop is not stable at nominal: the stable row says so, and
+    # its corners are not counted against robustness a second time
+    cc = coupled_check(lon)
+    assert cc is not None and cc.corners and cc.corners_stable < cc.corners
+    row = verdict.robustness(rl, cc)
+    assert row.status == PASS and "coupled model: not stable at nominal" in row.text
     # no Monte Carlo draw: the corners alone do not make the row pass
     assert verdict.robustness(_study(lon, 0), None).status == NONE
 

@@ -322,10 +322,10 @@ def test_report_of_a_supervisor(tmp_path: Path) -> None:
     assert 'id="modes-table"' in page and page.count('class="verdict ') == 4
     for mode in ("hover", "forward", "hover_q", "forward_q"):
         # the verdict per mode: each mode of this case flies the longitudinal subsystem
-        # only, so on the vehicle's coupled model it is not stable (and the coupled corners
-        # are not either); the supervisor's wcet is cdmgen wcet's, not the report's
-        assert (f"verdict {mode}: NOT FIT TO FLY: stable, robustness (Monte Carlo) failed; "
-                "not checked: wcet") in r.out, r.out
+        # only, so on the vehicle's coupled model it is not stable; one input: no default
+        # requirement; the supervisor's wcet is cdmgen wcet's, not the report's
+        assert (f"verdict {mode}: NOT FIT TO FLY: stable failed; not checked: requirements, "
+                "wcet") in r.out, r.out
         assert f"### {mode}" in md
 
 

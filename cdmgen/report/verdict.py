@@ -263,7 +263,12 @@ def robustness(r: Robust | None, coupled: CoupledCheck | None, why_not: str = ""
     """
     label = "robustness (Monte Carlo)"
     extra, extra_ok = "", True
-    if coupled is not None and coupled.corners:
+    if coupled is not None and not coupled.is_plant and not (coupled.stable
+                                                             and coupled.sampled_stable):
+        # unstable on the coupled model at nominal: the stable row fails on it, its corners
+        # are not counted a second time here
+        extra = "; coupled model: not stable at nominal (the stable row), corners not counted"
+    elif coupled is not None and coupled.corners:
         extra_ok = coupled.corners_stable == coupled.corners
         extra = (f"; coupled model: {coupled.corners_stable}/{coupled.corners} corners stable"
                  + (f", worst damping {num(coupled.worst_damping)}" if extra_ok else
