@@ -332,7 +332,7 @@ VERDICT_TEXT = (
     "continuous loop, the sampled-data loop with the discrete controller and the ZOH plant, "
     "and the vehicle's coupled model when the design is on a subsystem of it), the "
     "requirements of the finished vehicle (each margin against its requirement, nominal and "
-    "on the worst corner; the table folded under the panel), robustness "
+    "on the worst corner; every one folded under the margins table), robustness "
     "(every corner and every Monte Carlo plant stable; the fraction stable is the figure), "
     "bit-exact C in the loop (the study's time responses run with the generated C, every lane "
     "compared bit for bit with the reference) and the worst case on the target (with --wcet).")
@@ -441,8 +441,10 @@ def _margins_section(rep: Report) -> Section | None:
         "the balanced disk margin with the gain and phase it guarantees, each on the "
         "nominal plant and the worst over the perturbation corners; with several commands "
         "the multi-loop disk margin, every input perturbed at once (a guaranteed mu upper "
-        "bound). The requirements in the verdict are checked on these figures.",
-        *(f"{line}." for line in loops)), (mt,), anchor="margins")
+        "bound). The requirements in the verdict are checked on these figures; each "
+        "design's, every one against its figure, are folded below the table.",
+        *(f"{line}." for line in loops)), (mt,),
+        details=tuple(d for vd in rep.panel for d in vd.details), anchor="margins")
 
 
 def _figure_sections(rep: Report, multi: bool) -> list[Section]:

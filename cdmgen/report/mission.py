@@ -246,7 +246,7 @@ def mode_panel(sb: SupervisorBuild, rob: dict[str, Robust | None]) -> list[Verdi
     return out
 
 
-def _margins(sb: SupervisorBuild) -> list[Section]:
+def _margins(sb: SupervisorBuild, panel: list[Verdict]) -> list[Section]:
     """Each mode's margins at every command, nominal and the worst corner (none: [])."""
     rows = [row for m, res in zip(sup_modes(sb), sb.modes, strict=True)
             if res.margins is not None for row in tables.margin_rows(m.name, res.margins)]
@@ -257,8 +257,10 @@ def _margins(sb: SupervisorBuild) -> list[Section]:
         "loop closed: the stable gain interval, the phase, delay and balanced disk margins, "
         "nominal and the worst over the perturbation corners, and the multi-loop disk margin "
         "(as for a single controller). Each mode's requirements in the verdict are checked "
-        "on these figures.",), (Table(("mode", *tables.MARGIN_HEAD[1:]), tuple(rows),
-                                      ident="margins-table"),), anchor="margins")]
+        "on these figures; each mode's, every one against its figure, are folded below the "
+        "table.",), (Table(("mode", *tables.MARGIN_HEAD[1:]), tuple(rows),
+                           ident="margins-table"),),
+        details=tuple(d for vd in panel for d in vd.details), anchor="margins")]
 
 
 def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
@@ -326,7 +328,7 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
         Section("Modes", ("Each mode's controller on its condition's plant: the continuous "
                           "loop and the sampled-data loop (the discrete controller on the ZOH "
                           "plant).",), tables=(modes_t,), anchor="modes"),
-        *_margins(sb),
+        *_margins(sb, rep.panel),
         Section("Metrics per phase", tables=(phase_t,)),
         Section("Metrics per mode", ("While the mode was active in the mission.",),
                 tables=(mode_t,)),

@@ -54,7 +54,8 @@ class Check:
     href : str
         The anchor of the section with the evidence.
     details : tuple of Details
-        Longer evidence folded under the panel (each requirement's figure).
+        Longer evidence, folded where the evidence is (each requirement's figure, under the
+        margins table): the panel stays one glance.
     """
 
     label: str
@@ -111,11 +112,15 @@ class Verdict:
             return f"NOT SHOWN FIT TO FLY: every check made passed; not checked: {missing}"
         return f"FIT TO FLY: all {len(self.checks)} checks passed"
 
+    @property
+    def details(self) -> tuple[Details, ...]:
+        """The checks' longer evidence (the page folds it beside that evidence)."""
+        return tuple(d for c in self.checks for d in c.details)
+
     def panel(self) -> Panel:
-        """The page's panel of this verdict."""
+        """The page's panel of this verdict (its rows; the details go with the evidence)."""
         rows = tuple(PanelRow(c.label, c.status, c.text, c.href) for c in self.checks)
-        details = tuple(d for c in self.checks for d in c.details)
-        return Panel(self.design, self.status, self.headline, rows, details,
+        return Panel(self.design, self.status, self.headline, rows,
                      ident=f"verdict-{slug(self.design)}")
 
 
