@@ -139,9 +139,9 @@ def test_the_margins_table_has_a_row_per_command(page: Any, full: tuple[Report, 
     """Gain, phase, delay and disk margin of every command, nominal and the worst corner."""
     head = page.evaluate("() => [...document.querySelectorAll('#margins-table thead th')]"
                          ".map(h => h.textContent)")
-    assert head == ["design", "command", "gain margin [dB]", "worst corner",
-                    "phase margin [deg]", "worst corner", "delay margin [s]", "worst corner",
-                    "disk margin", "worst corner"]
+    assert head == ["design", "break", "gain interval [dB]", "phase [deg]", "delay [s]",
+                    "disk margin", "worst corner: gain [dB]", "phase [deg]", "delay [s]",
+                    "disk margin"]
     rows = page.evaluate("() => [...document.querySelectorAll('#margins-table tbody tr')]"
                          ".map(r => [...r.cells].map(c => c.textContent))")
     rep = full[0]
@@ -150,17 +150,25 @@ def test_the_margins_table_has_a_row_per_command(page: Any, full: tuple[Report, 
         assert m is not None and len(m.corners) == 64
         mine = [r for r in rows if r[0] == v.label]
         assert [r[1] for r in mine] == ["d_lon", "d_col", "d_lat", "d_ped",
-                                        "all inputs at once"]
+                                        "all inputs (multi-loop)"]
         worst = m.worst()["inputs"]
         for r, b in zip(mine, m.nominal.inputs, strict=False):
             # every cell is the build's own figure (3 significant digits)
-            assert r[4] == f"{b.phase_deg:.3g}" and r[5] == f"{worst[b.name]['phase_deg']:.3g}"
-            assert r[8].startswith(f"{b.disk_alpha:.3g} (+/-")
-            assert r[6] == (f"{b.delay_s:.3g}" if b.delay_s is not None else "unbounded")
-        assert mine[-1][8].startswith(f"{m.nominal.input_disk.alpha:.3g} (+/-")
+            assert r[3] == f"{b.phase_deg:.3g}" and r[7] == f"{worst[b.name]['phase_deg']:.3g}"
+            assert r[5].startswith(f"{b.disk_alpha:.3g} (+/-")
+            assert r[9].startswith(f"{worst[b.name]['disk_alpha']:.3g} (+/-")
+            assert r[4] == (f"{b.delay_s:.3g}" if b.delay_s is not None else "unbounded")
+        assert mine[-1][5].startswith(f"{m.nominal.input_disk.alpha:.3g} (+/-")
     box = page.evaluate("document.getElementById('margins-table').getBoundingClientRect()"
                         ".right")
     assert box <= WIDTH
-    # the requirements row of each panel links to it
+    # the requirements row of each panel links to it; each design's requirements, every one
+    # against its figure, are folded below it
     assert page.evaluate("document.querySelector('#verdict-r50-hover-full a[href=\"#margins\"]')"
                          " !== null")
+    for v in rep.variants:
+        ident = "requirements-" + v.label.replace("_", "-")
+        out = v.build.requirements
+        assert out is not None
+        n = page.evaluate(f"document.querySelectorAll('#{ident} tbody tr').length")
+        assert n == len(out.results), ident

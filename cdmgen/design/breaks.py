@@ -108,7 +108,7 @@ class LoopModel(Protocol):
 
 
 def _clusters(s: CArray, lo: float, hi: float) -> list[Array]:
-    """25 points across each pole of damping below 0.5 (within +/- 5 zeta of it)."""
+    """24 points across each pole of damping below 0.5 (within +/- 5 zeta of it)."""
     parts = []
     for z in s:
         mag = abs(z)
@@ -118,7 +118,8 @@ def _clusters(s: CArray, lo: float, hi: float) -> list[Array]:
         if zeta >= 0.5:
             continue
         width = 5.0 * max(abs(zeta), 2e-4)
-        pts = mag * np.exp(np.linspace(-width, width, 25))
+        # an even count: never the pole's own frequency (a pole on the axis is a singularity)
+        pts = mag * np.exp(np.linspace(-width, width, 24))
         parts.append(pts[(pts >= lo) & (pts <= hi)])
     return parts
 
@@ -128,7 +129,7 @@ def frequency_grid(poles: CArray, sample_time: float | None,
     """The evaluation frequencies [rad/s], increasing, with a near-DC and an end point.
 
     A log grid over two decades beyond the poles' range (discrete: up to pi/T exactly),
-    plus a dense cluster of 25 points across each pole of damping below 0.5 (within
+    plus a dense cluster of 24 points across each pole of damping below 0.5 (within
     +/- 5 zeta of its natural frequency), so that no resonance falls between two points.
     """
     s = s_frequencies(poles, sample_time)
@@ -266,7 +267,7 @@ def _brackets(sd: CArray, side: int, x: Array) -> list[_Bracket]:
 
 
 def _zoom_peaks(model: LoopModel, w: Array, mags: Array, side: int,
-                rounds: int = 2) -> list[tuple[float, float]]:
+                rounds: int = 3) -> list[tuple[float, float]]:
     """The peak of ``|S_ii - 1/2|`` of every channel near its grid maximum (all at once).
 
     Parameters
@@ -539,4 +540,29 @@ def margin_set(model: LoopModel, lower_bound: bool = True, outputs: bool = True,
                      disks[1] if outputs else zero)
 
 
-__all__ = ["Grid", "LoopModel", "eigen_interval", "frequency_grid", "margin_set"]
+def disk_curves(model: LoopModel, w: Array) -> tuple[Array, Array]:
+    """Disk margins frequency by frequency (for a figure): loop at a time and multi-loop.
+
+    Parameters
+    ----------
+    model : LoopModel
+        The loop (stable).
+    w : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``1 / |S_ii - 1/2|`` per input (N, inputs) and ``1 / mu_upper(S - I/2)`` (N,), the
+        D-scaling refined at every frequency; the margins are their minima over w.
+    """
+    s_in, _s_out = _sensitivities(model, w, False)
+    n = s_in.shape[1]
+    m = s_in - 0.5 * np.eye(n)
+    per = 1.0 / np.abs(np.diagonal(m, axis1=1, axis2=2))
+    mu = mu_upper(m, iterations=REFINE_STEPS).upper
+    return np.asarray(per, dtype=float), np.asarray(1.0 / mu, dtype=float)
+
+
+__all__ = ["Grid", "LoopModel", "disk_curves", "eigen_interval", "frequency_grid",
+           "margin_set"]

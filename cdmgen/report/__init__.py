@@ -34,6 +34,7 @@ from . import figures as figs
 from . import tables, verdict
 from .compare import Described, pitch_rate_claims, rank
 from .faults import faults
+from .margins import margins_section
 from .page import Details, Section, Table, num, render_html, render_markdown
 from .perturb import plan
 from .progress import Progress
@@ -362,9 +363,7 @@ def _write_text(rep: Report, wcet: str | None, errors: dict[str, str]) -> None:
         + ("" if len(rep.variants) > 1 else " No other design is compared (report.compare "
            "names designs on the same plant to show beside it)."),), (desc,),
         anchor="designs"))
-    margins = _margins_section(rep)
-    if margins is not None:
-        sections.append(margins)
+    sections.append(_margins_section(rep))
     model = _model_notes(rep)
     if model:
         sections.append(Section("Model", tuple(model)))
@@ -419,32 +418,18 @@ def _write_text(rep: Report, wcet: str | None, errors: dict[str, str]) -> None:
     rep.files["summary.md"] = render_markdown(title, sections).encode()
 
 
-def _margins_section(rep: Report) -> Section | None:
-    """The margins of the finished vehicle at every command, nominal and worst corner."""
-    mt = tables.margins_table(rep)
-    if mt is None:
-        return None
-    loops = []
-    for v in rep.variants:
-        m = v.build.margins
-        if m is not None:
-            amounts = ", ".join(f"{n} +/-{100 * a:g} %" for n, a in m.parameters)
-            loops.append(f"{v.label}: the {m.loop} loop"
-                         + (f"; worst over its {len(m.corners)} corners ({amounts})"
-                            if m.corners else "; no perturbation corners"))
-    return Section("Margins", (
-        "The margins of the finished vehicle, as the build computes them: the sampled-data "
-        "loop as it runs (the ZOH plant, the controller with the coefficients the target "
-        "type rounds it to), broken at each plant input with every other loop closed (loop "
-        "at a time): the stable gain interval, the phase margin (the smallest phase change "
-        "that destabilizes), the delay margin (the least added delay that destabilizes) and "
-        "the balanced disk margin with the gain and phase it guarantees, each on the "
-        "nominal plant and the worst over the perturbation corners; with several commands "
-        "the multi-loop disk margin, every input perturbed at once (a guaranteed mu upper "
-        "bound). The requirements in the verdict are checked on these figures; each "
-        "design's, every one against its figure, are folded below the table.",
-        *(f"{line}." for line in loops)), (mt,),
-        details=tuple(d for vd in rep.panel for d in vd.details), anchor="margins")
+def _margins_section(rep: Report) -> Section:
+    """The margins of the finished vehicle (:func:`.margins.margins_section`), at one place.
+
+    Its table gets the id the page's tests find it by, and each design's requirements,
+    every one against its figure (the verdict panel's evidence), are folded below it.
+    """
+    msec, mfigs = margins_section(rep.variants)
+    for fname, fig in mfigs.items():
+        rep.files[fname], rep.plotted[fname] = figs.save(fig)
+    return replace(msec, tables=tuple(replace(t, ident="margins-table") for t in msec.tables),
+                   details=(*msec.details, *(d for vd in rep.panel for d in vd.details)),
+                   anchor="margins")
 
 
 def _figure_sections(rep: Report, multi: bool) -> list[Section]:

@@ -16,7 +16,7 @@ mode's generated C in the loop, every lane bit-exact against the batch reference
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -30,8 +30,9 @@ from ..verify.mission import _phase_figures, _Run
 from ..verify.mission_flight import MissionFlight, fly_mission
 from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
 from ..verify.mission_result import PhaseFigures
-from . import tables, verdict
+from . import verdict
 from .figures import save
+from .margins import margins_table
 from .page import Section, Table, num, render_html, render_markdown
 from .perturb import plan
 from .result import MARKER_TEXT
@@ -248,18 +249,18 @@ def mode_panel(sb: SupervisorBuild, rob: dict[str, Robust | None]) -> list[Verdi
 
 def _margins(sb: SupervisorBuild, panel: list[Verdict]) -> list[Section]:
     """Each mode's margins at every command, nominal and the worst corner (none: [])."""
-    rows = [row for m, res in zip(sup_modes(sb), sb.modes, strict=True)
-            if res.margins is not None for row in tables.margin_rows(m.name, res.margins)]
-    if not rows:
+    modes = [Variant(m.name, sb.config.source.name, m.config, res)
+             for m, res in zip(sup_modes(sb), sb.modes, strict=True) if res.margins is not None]
+    if not modes:
         return []
+    table = replace(margins_table(modes), ident="margins-table")
     return [Section("Margins per mode", (
         "Each mode's sampled-data loop as it runs, broken at each plant input with every other "
         "loop closed: the stable gain interval, the phase, delay and balanced disk margins, "
         "nominal and the worst over the perturbation corners, and the multi-loop disk margin "
-        "(as for a single controller). Each mode's requirements in the verdict are checked "
-        "on these figures; each mode's, every one against its figure, are folded below the "
-        "table.",), (Table(("mode", *tables.MARGIN_HEAD[1:]), tuple(rows),
-                           ident="margins-table"),),
+        "(as for a single controller; the first column names the mode). Each mode's "
+        "requirements in the verdict are checked on these figures; each mode's, every one "
+        "against its figure, are folded below the table.",), (table,),
         details=tuple(d for vd in panel for d in vd.details), anchor="margins")]
 
 
