@@ -105,6 +105,10 @@ def test_a_config_that_states_its_own_values_is_shown_the_default(full: BuildRes
                                                       "config's values;")
     assert "against MIL-F-9490D default (-6 .. +6 dB, >= 45 deg)" in row.text
     assert "would NOT be met" in row.text
+    # and the headline says it, whatever the other rows say
+    assert row.caveat.startswith("requirements: the config's own; ")
+    assert row.caveat.endswith(" of the MIL-F-9490D default NOT met")
+    assert Verdict("x", (row,)).headline == f"FIT TO FLY: all 1 checks passed ({row.caveat})"
     # a single-input loop has no default requirement: nothing to check, and it says so
     one = verdict.requirements(lon, "r50_hover_lon")
     assert one.status == NONE and "none in force" in one.text

@@ -56,6 +56,9 @@ class Check:
     details : tuple of Details
         Longer evidence, folded where the evidence is (each requirement's figure, under the
         margins table): the panel stays one glance.
+    caveat : str
+        What the headline must say even when the row passes (the config's own requirements
+        are looser than MIL-F-9490D's default, which the design misses).
     """
 
     label: str
@@ -63,6 +66,7 @@ class Check:
     text: str
     href: str = ""
     details: tuple[Details, ...] = ()
+    caveat: str = ""
 
 
 @dataclass(frozen=True)
@@ -102,15 +106,21 @@ class Verdict:
 
     @property
     def headline(self) -> str:
-        """``FIT TO FLY ...``, ``NOT FIT TO FLY: ...`` or ``NOT SHOWN FIT TO FLY: ...``."""
+        """``FIT TO FLY ...``, ``NOT FIT TO FLY: ...`` or ``NOT SHOWN FIT TO FLY: ...``.
+
+        A check's caveat follows in parentheses, whatever the status.
+        """
         fails = ", ".join(c.label for c in self.failed)
         missing = ", ".join(c.label for c in self.missing)
         if fails:
-            return (f"NOT FIT TO FLY: {fails} failed"
+            head = (f"NOT FIT TO FLY: {fails} failed"
                     + (f"; not checked: {missing}" if missing else ""))
-        if missing:
-            return f"NOT SHOWN FIT TO FLY: every check made passed; not checked: {missing}"
-        return f"FIT TO FLY: all {len(self.checks)} checks passed"
+        elif missing:
+            head = f"NOT SHOWN FIT TO FLY: every check made passed; not checked: {missing}"
+        else:
+            head = f"FIT TO FLY: all {len(self.checks)} checks passed"
+        caveats = "; ".join(c.caveat for c in self.checks if c.caveat)
+        return head + (f" ({caveats})" if caveats else "")
 
     @property
     def details(self) -> tuple[Details, ...]:
@@ -185,18 +195,24 @@ def _sources(out: Outcome) -> str:
     return " and ".join(sorted(("the config's values" if s == "config" else s) for s in src))
 
 
-def _against_default(res: BuildResult, out: Outcome) -> str:
-    """What MIL-F-9490D's default would say where the config states its own values."""
+def _against_default(res: BuildResult, out: Outcome) -> tuple[str, str]:
+    """What MIL-F-9490D's default says where the config states its own values.
+
+    Returns the row's words and, when the default is missed, the headline's caveat.
+    """
     if res.margins is None or all(not q.source.startswith("config") for q in out.requirements):
-        return ""
+        return "", ""
     n_inputs = len(res.controller.commands)
     default = check(resolve(RequirementsSpec(), n_inputs), res.margins)
     if not default.results:
-        return ""
+        return "", ""
     bad = len(default.unmet)
     what = ", ".join(sorted({q.text for q in default.requirements}))
+    if not bad:
+        return f"; {MIL_F_9490D} ({what}) is met too", ""
     return (f"; against {MIL_F_9490D} ({what}) {bad} of {len(default.results)} would NOT be "
-            "met" if bad else f"; {MIL_F_9490D} ({what}) is met too")
+            "met", f"requirements: the config's own; {bad} of {len(default.results)} of the "
+            f"{MIL_F_9490D} NOT met")
 
 
 def requirements(res: BuildResult, design: str, href: str = "") -> Check:
@@ -229,7 +245,7 @@ def requirements(res: BuildResult, design: str, href: str = "") -> Check:
     n, unmet = len(out.results), out.unmet
     where = f"on the {out.loop} loop" + (f", nominal and the worst of {out.corners} corners"
                                          if out.corners else ", nominal")
-    tail = _against_default(res, out)
+    tail, caveat = _against_default(res, out)
     details = (Details(f"{design}: each requirement against its figure ({n - len(unmet)} of "
                        f"{n} met)", tables=(requirement_table(out, design),)),)
     if unmet:
@@ -243,12 +259,12 @@ def requirements(res: BuildResult, design: str, href: str = "") -> Check:
         more = (f"; {len(unmet) - len(worst)} more in the table" if len(unmet) > len(worst)
                 else "")
         return Check(label, FAIL, f"{len(unmet)} of {n} NOT met ({_sources(out)}; {where}): "
-                     f"{shown}{more}{tail}.", href, details)
+                     f"{shown}{more}{tail}.", href, details, caveat)
     bounded = [r for r in out.results if r.by is not None]
     least = min(bounded, key=lambda r: r.by if r.by is not None else 0.0) if bounded else None
     return Check(label, PASS, f"all {n} met ({_sources(out)}; {where})"
                  + (f"; least slack: {_result_line(least)}" if least is not None else "")
-                 + tail + ".", href, details)
+                 + tail + ".", href, details, caveat)
 
 
 def robustness(r: Robust | None, coupled: CoupledCheck | None, why_not: str = "",
