@@ -13,7 +13,6 @@ from fractions import Fraction
 
 import numpy as np
 
-from . import __version__
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
@@ -29,6 +28,7 @@ from .design.requirements import Outcome, check, not_checked, resolve
 from .design.vehicle import corner_plants, perturbation_amounts
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
+from .version import __version__
 
 
 def _dc_text(d: Design, cc: ContinuousController, dc: DiscreteController) -> str:

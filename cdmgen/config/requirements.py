@@ -73,8 +73,6 @@ def _gain(node: Node) -> tuple[float | None, float | None]:
 
 
 def _value(node: Node, key: str) -> Value:
-    if node.value is None:
-        return None
     if key == "gain_margin_db":
         return _gain(node)
     if key == "least_damping":
@@ -90,13 +88,14 @@ def _value(node: Node, key: str) -> Value:
     return node.number(positive=True)
 
 
-def _keys(node: Node, allowed: tuple[str, ...]) -> tuple[tuple[str, Value], ...]:
-    node.mapping(allowed)
+def _keys(node: Node) -> tuple[tuple[str, Value], ...]:
+    node.mapping()   # the keys of cdmgen/config/keys.py at the node's path
     out = []
     for key in KEYS:
-        if key in node.value:
-            sub = Node(node.src, node.value[key], (*node.parts, key))
-            out.append((key, _value(sub, key)))
+        if key not in node.value:
+            continue
+        sub = node.child(key)          # None: the key is given as null (turned off)
+        out.append((key, None if sub is None else _value(sub, key)))
     return tuple(out)
 
 
@@ -125,8 +124,8 @@ def parse_requirements(node: Node | None) -> RequirementsSpec:
             raise node.error(f"must be a mapping of requirements or 'none' ({node.value!r} "
                              "given)")
         return RequirementsSpec(disabled=True)
-    nominal = _keys(node, (*KEYS, "corners"))
+    nominal = _keys(node)
     corners: tuple[tuple[str, Value], ...] = ()
     if "corners" in node.value and node.value["corners"] is not None:
-        corners = _keys(node.req("corners"), KEYS)
+        corners = _keys(node.req("corners"))
     return RequirementsSpec(nominal, corners)

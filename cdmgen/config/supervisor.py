@@ -13,15 +13,17 @@ a document that does not exist.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any, Generic, TypeVar
 
 from ..errors import ConfigError
 from .schema import Node, check_c_identifier
 from .yamlsrc import Source
 
-if TYPE_CHECKING:
-    from .core import Config
+#: the type of a mode's configuration (:class:`cdmgen.config.core.Config`); this module does
+#: not import it (core imports this module, and passes in its reader of a mode's document)
+C = TypeVar("C")
 
 GUARD_KINDS = ("above", "below", "nonfinite", "finite")
 #: members of the generated state struct a mode's name would collide with
@@ -29,14 +31,8 @@ RESERVED_MODE_NAMES = ("cmd", "count", "mode", "status", "fault_count", "x", "ra
 MAX_MODES = 16
 MAX_TRANSITIONS = 64
 MAX_DWELL = 65535  # the dwell counters are uint16_t
-MODE_KEYS = ("name", "condition", "design", "requirements")
-TRANSITION_KEYS = ("from", "to", "guard", "dwell", "priority")
-SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission", "rate_limit")
-RATE_LIMIT_KEYS = ("steps", "rates")
 #: the largest rate [command units per second]: a step of 1e30 is no limit
 MAX_RATE = 1e30
-MISSION_KEYS = ("speed", "hover", "ramp", "cruise", "failures")
-FAILURE_KEYS = ("signal", "phase", "at", "length")
 #: the mission's phases (``failures[i].phase``)
 PHASES = ("hover", "accelerate", "cruise", "decelerate", "hover_again")
 
@@ -205,7 +201,7 @@ class RateLimitSpec:
 
 
 @dataclass(frozen=True)
-class ModeSpec:
+class ModeSpec(Generic[C]):
     """One mode: a controller (a condition's design or the mode's own) under a name.
 
     Attributes
@@ -222,12 +218,12 @@ class ModeSpec:
 
     name: str
     condition: str
-    config: Config
+    config: C
     key: str
 
 
 @dataclass(frozen=True)
-class SupervisorSpec:
+class SupervisorSpec(Generic[C]):
     """The validated ``supervisor`` section.
 
     Attributes
@@ -246,7 +242,7 @@ class SupervisorSpec:
         The optional command rate limit after a switch (None: none).
     """
 
-    modes: tuple[ModeSpec, ...]
+    modes: tuple[ModeSpec[C], ...]
     transitions: tuple[TransitionSpec, ...]
     initial: str
     safe: str
@@ -263,7 +259,8 @@ SHARED_KEYS = ("allow_unstable", "realize", "discretization", "codegen", "verify
                "report", "requirements")
 
 
-def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
+def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source], C]
+                     ) -> SupervisorSpec[C]:
     """Validate ``conditions`` and ``supervisor`` of a config.
 
     Parameters
@@ -274,6 +271,9 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         Its root mapping.
     name : str
         The supervisor's name (prefix of every mode controller's).
+    parse : callable
+        The reader of one mode's document (:func:`cdmgen.config.core.parse`), passed in so
+        that this module does not import the one that imports it.
 
     Returns
     -------
@@ -285,8 +285,6 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
     ConfigError
         On the first invalid value, with file, line and key path.
     """
-    from .core import parse
-
     for k in ("plant", "design"):
         if root.has(k):
             raise root.req(k).error("a supervisor config gives each flight condition its "
@@ -300,14 +298,14 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         why = check_c_identifier(cname, "condition name")
         if why:
             raise cnode.error(why)
-        cnode.mapping(("plant", "design"))
+        cnode.mapping()
         cnode.req("plant")
         cond_names.append(cname)
-    sup = root.req("supervisor").mapping(SUPERVISOR_KEYS)
-    modes: list[ModeSpec] = []
+    sup = root.req("supervisor").mapping()
+    modes: list[ModeSpec[C]] = []
     seen: dict[str, str] = {}
     for i, mnode in enumerate(sup.req("modes").items(min_len=1, max_len=MAX_MODES)):
-        mnode.mapping(MODE_KEYS)
+        mnode.mapping()
         mname = mnode.req("name").identifier("mode name")
         if mname in RESERVED_MODE_NAMES:
             raise mnode.req("name").error(f"{mname!r} is a member of the generated state "
@@ -327,7 +325,7 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
         data: dict[str, Any] = {k: src.data[k] for k in SHARED_KEYS if k in src.data}
         data.update(name=f"{name}_{mname}", plant=cnode.value["plant"], design=dval)
         prefixes = {"plant": f"{cnode.key}.plant", "design": dkey, "name": f"{mnode.key}.name"}
-        if "requirements" in mnode.value:  # the mode's own replace the shared ones
+        if mnode.has("requirements"):  # the mode's own replace the shared ones
             data["requirements"] = mnode.value["requirements"]
             prefixes["requirements"] = f"{mnode.key}.requirements"
         msrc = ModeSource(name=src.name, data=data, lines=src.lines, prefixes=prefixes)
@@ -339,7 +337,7 @@ def parse_supervisor(src: Source, root: Node, name: str) -> SupervisorSpec:
     pairs = set()
     for i, tnode in enumerate(sup.req("transitions").items(min_len=1,
                                                             max_len=MAX_TRANSITIONS)):
-        tnode.mapping(TRANSITION_KEYS)
+        tnode.mapping()
         a = tnode.req("from").string(names)
         b = tnode.req("to").string(names)
         if a == b:
@@ -362,7 +360,7 @@ def _rate_limit(node: Node | None) -> RateLimitSpec | None:
     """``supervisor.rate_limit: {steps: N | always, rates: {command: rate per second}}``."""
     if node is None:
         return None
-    node.mapping(RATE_LIMIT_KEYS)
+    node.mapping()
     st = node.req("steps")
     if isinstance(st.value, str):
         st.string(("always",))
@@ -387,7 +385,7 @@ def _rate_limit(node: Node | None) -> RateLimitSpec | None:
 
 
 def _guard(node: Node) -> GuardSpec:
-    node.mapping(("signal", "above", "below", "nonfinite", "finite"))
+    node.mapping()
     kinds = [k for k in GUARD_KINDS if node.has(k)]
     if len(kinds) != 1:
         raise node.error("give exactly one of {signal: S, above: X}, {signal: S, below: X}, "
@@ -404,7 +402,7 @@ def _guard(node: Node) -> GuardSpec:
 def _mission(node: Node | None) -> MissionSpec:
     if node is None:
         return MissionSpec()
-    node.mapping(MISSION_KEYS)
+    node.mapping()
     base = MissionSpec()
 
     def num(key: str, default: float, positive: bool = True) -> float:
@@ -421,7 +419,7 @@ def _mission(node: Node | None) -> MissionSpec:
     failures = []
     fl = node.child("failures")
     for fnode in (fl.items(max_len=32) if fl is not None else ()):
-        fnode.mapping(FAILURE_KEYS)
+        fnode.mapping()
         phase = fnode.req("phase").string(PHASES)
         at = fnode.req("at").number(nonnegative=True)
         length = fnode.req("length").number(positive=True)

@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 
 from ..build_supervisor import SupervisorBuild
 from ..codegen.writer import write_tree
+from ..config.core import Config
 from ..config.supervisor import ModeSpec
 from ..verify.coupled import coupled_check
 from ..verify.mission import _phase_figures, _Run
@@ -216,7 +217,7 @@ def _robust_rows(rob: dict[str, Robust | None]) -> tuple[tuple[str, ...], ...]:
     return tuple(rows)
 
 
-def sup_modes(sb: SupervisorBuild) -> tuple[ModeSpec, ...]:
+def sup_modes(sb: SupervisorBuild) -> tuple[ModeSpec[Config], ...]:
     """The supervisor's mode specs, in mode order."""
     sup = sb.config.supervisor
     assert sup is not None
