@@ -69,6 +69,8 @@ codegen: {anti_windup: back_calculation, tracking_time: 0.5, selftest_steps: 8}
 verify:
   disturbance: {input: f}
   random_steps: 100
+  sensors: {x: {bias: 0.0, quantum: 0.001}}
+  turbulence: {altitude: 100}
   saturation_step: 0.5
   seed: 7
 target: {cpu_hz: 168e6, rate_hz: 100, cflags: [-O2]}
