@@ -223,7 +223,7 @@ KEYS: tuple[Key, ...] = (
     # ------------------------------------------------------------------ report
     Key("report", "mapping", "the defaults of its keys", "-", "What cdmgen report compares and how hard it shakes the plant."),
     Key("report.absolute", "mapping {parameter: amount >= 0}", _NONE, "units of the parameter", "Absolute perturbations, for parameters whose nominal value is 0 ({Mw: 0.01})."),
-    Key("report.compare", "list of .yaml paths", _NONE, "-", "Other configurations shown side by side (paths relative to this config's file)."),
+    Key("report.compare", "list of .yaml paths", _NONE, "-", "Designs on the same plant that cdmgen report shows beside this one: their verdict panels side by side, every table and figure, the ranking by the numbers (paths relative to this config's file; --no-compare leaves them out)."),
     Key("report.monte_carlo", "integer 0 to 1000000", "10000", "plants", "The number of seeded Monte Carlo plants."),
     Key("report.perturbations", "mapping {parameter: relative amount >= 0}", "verify.perturbations", "1", "Relative perturbations of the robustness study (the corner grid and the Monte Carlo)."),
     Key("report.seed", "integer 0 to 2^63", "1", "-", "Seed of the Monte Carlo draw."),

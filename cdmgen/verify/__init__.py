@@ -119,10 +119,10 @@ class VerifyResult:
     jitter: tuple[JitterPoint, ...] = ()
     tracked_unit: str = ""   # unit of the tracked output (plant.units; '' when not given)
     coupled: CoupledCheck | None = None
-    tolerance: Tolerance | None = None
-    environment: dict[str, Any] | None = None   # the plant side's servos, sensors, gusts
     margins: VehicleMargins | None = None      # the sampled-data loop's, with its corners
     requirements: Outcome | None = None        # checked on them: an unmet one fails verify
+    tolerance: Tolerance | None = None
+    environment: dict[str, Any] | None = None   # the plant side's servos, sensors, gusts
 
     @property
     def ok(self) -> bool:
@@ -376,8 +376,9 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
                         res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
-                        loop_tolerance(res), None if env is None else env.labels,
-                        res.margins, res.requirements)
+                        margins=res.margins, requirements=res.requirements,
+                        tolerance=loop_tolerance(res),
+                        environment=None if env is None else env.labels)
 
 
 def loop_tolerance(res: BuildResult) -> Tolerance:
@@ -536,12 +537,12 @@ def format_report(vr: VerifyResult) -> str:
             for j in vr.jitter))
     if vr.coupled is not None:
         lines += format_coupled(vr.coupled)
-    if vr.tolerance is not None:
-        lines.append("  " + vr.tolerance.text())
     if vr.margins is not None:
         lines += vr.margins.lines()
     if vr.requirements is not None:
         lines += vr.requirements.table()
+    if vr.tolerance is not None:
+        lines.append("  " + vr.tolerance.text())
     for n in vr.notes:
         lines.append(f"  note: {n}")
     why = [f"{s.name}: {s.failure}" for s in vr.scenarios if s.failure]
