@@ -18,6 +18,7 @@ from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
 from .codegen.realize import ContinuousController, controller_from_design
 from .codegen.render import render
+from .codegen.shaper import ShaperSizing, loop_terms, size_shaper, step_responses
 from .config.core import Config
 from .design import Design, design, instability_cause
 from .errors import CheckFailed, DesignError
@@ -46,6 +47,8 @@ class BuildResult:
         Generated file name to text, ``manifest.json`` included.
     warnings : tuple of str
         Findings that did not stop the build.
+    shaper : ShaperSizing or None
+        The reference shaper's limits and why (None: no shaper configured).
     """
 
     config: Config
@@ -56,6 +59,7 @@ class BuildResult:
     ir: ControllerIR
     files: dict[str, str]
     warnings: tuple[str, ...]
+    shaper: ShaperSizing | None = None
 
     def dc_gains(self) -> list[tuple[str, float]]:
         """Steady-state gain of each tracked output per unit of its reference.
@@ -139,9 +143,26 @@ def _banner(d: Design, cc: ContinuousController, dc: DiscreteController,
     return tuple(lines)
 
 
+def shaper_manifest(ir: ControllerIR, sizing: ShaperSizing) -> dict[str, Any]:
+    """The manifest's ``reference_shaper``: each shaped reference's limits and why."""
+    assert ir.shaper is not None
+    return {
+        "references": {ir.ref_names[q.index]: {
+            "magnitude": q.magnitude, "rate": q.rate, "accel": q.accel,
+            "rate_per_step": q.rate_step, "accel_per_step": q.accel_step, "sized": q.sized}
+            for q in ir.shaper.refs},
+        "margin": ir.shaper.margin,
+        "command_bound": dict(zip(ir.cmd_names, sizing.bound, strict=False)),
+        "why": list(sizing.lines),
+        "note": "rate [unit/s], accel [unit/s^2], magnitude [unit] (null: unbounded); per step "
+                "as the target type holds them; command_bound: |u| in the linear "
+                "sampled-data loop from rest for any references so shaped",
+    }
+
+
 def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
               chk: SampledDataCheck, ir: ControllerIR, files: dict[str, str],
-              warnings: list[str]) -> str:
+              warnings: list[str], shaper: ShaperSizing | None = None) -> str:
     r = rounded(dc, ir.dtype)
     limits = {c.name: ([c.low, c.high] if c.high is not None else None) for c in ir.commands}
     man = {
@@ -176,6 +197,8 @@ def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteCont
         "warnings": warnings,
         "design": d.to_json(),
     }
+    if shaper is not None and ir.shaper is not None:
+        man["reference_shaper"] = shaper_manifest(ir, shaper)
     return json.dumps(man, indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
@@ -241,11 +264,17 @@ def build(cfg: Config) -> BuildResult:
     if loss > 0.1:
         warnings.append(f"sampling loses {loss:.3f} of damping ({chk.continuous_least_damping:.3f}"
                         f" -> {chk.least_damping:.3f}); consider a shorter sample time")
-    ir = lower(cfg, dc, cc.ref, cc.meas, tuple(c.command for c in cc.commands),
-               cc.loop.tau, _banner(d, cc, dc, chk), note)
+    cmd_names = tuple(c.command for c in cc.commands)
+    sizing = shaper_sizing(cfg, d, cc, dc, cmd_names)
+    shaper = None if sizing is None else sizing.ir(cfg.codegen.dtype, disc.sample_time)
+    banner = _banner(d, cc, dc, chk)
+    if sizing is not None and shaper is not None:
+        banner += ("Reference shaper: " + sizing.lines[0] + ".",
+                   *(f"  {line}." for line in sizing.lines[1:]))
+    ir = lower(cfg, dc, cc.ref, cc.meas, cmd_names, cc.loop.tau, banner, note, shaper)
     files = render(ir)
-    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings)
-    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings))
+    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings, sizing)
+    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), sizing)
     # the verify section sized to this design where the config leaves it open (the C does
     # not depend on it; verify, wcet and report read the sized values)
     from .verify.defaults import sized_to
@@ -253,12 +282,38 @@ def build(cfg: Config) -> BuildResult:
     return replace(res, config=replace(cfg, verify=sized_to(res)))
 
 
-def float64_variant(res: BuildResult) -> ControllerIR:
-    """The same controller lowered in float64 (for the python-control oracle)."""
+def shaper_sizing(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
+                  cmd_names: tuple[str, ...]) -> ShaperSizing | None:
+    """The reference shaper's limits for this build (None: ``reference_shaper: none``)."""
+    spec = cfg.codegen.reference_shaper
+    if not spec.enabled:
+        return None
+    lims = {n: (lo, hi) for n, lo, hi in cfg.codegen.limits}
+    limits = [lims.get(c) for c in cmd_names]
+    terms = None
+    if spec.mode == "auto" or any(r.auto for r in spec.refs):
+        u_idx, y_idx = plant_indices(d, cc)
+        resp = step_responses(d.plant.matrices(), u_idx, y_idx, rounded(dc, cfg.codegen.dtype),
+                              len(cc.ref), cfg.discretization.computation_delay)
+        terms = loop_terms(resp, dc.sample_time)
+    return size_shaper(spec, cc.ref, cmd_names, limits, terms)
+
+
+def float64_variant(res: BuildResult, shaper: bool = True) -> ControllerIR:
+    """The same controller lowered in float64 (for the python-control oracle and the probes).
+
+    Parameters
+    ----------
+    res : BuildResult
+        The build.
+    shaper : bool
+        Keep its reference shaper (False: the controller without it, as designed).
+    """
     cfg = res.config
     cfg64 = replace(cfg, codegen=replace(cfg.codegen, dtype="float64"))
+    sh = res.shaper.ir("float64", res.ir.sample_time) if shaper and res.shaper else None
     return lower(cfg64, res.discrete, res.ir.ref_names, res.ir.meas_names, res.ir.cmd_names,
-                 res.controller.loop.tau)
+                 res.controller.loop.tau, shaper=sh)
 
 
 __all__ = ["BuildResult", "DesignError", "build", "check_sampling", "float64_variant",

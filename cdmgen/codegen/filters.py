@@ -87,6 +87,9 @@ def c_source(term: Term, ir: ControllerIR, state: str = "s->x") -> str:
     if term.src == "x":
         return f"{state}[{term.index}]"
     if term.index < ir.nr:
+        shaper = getattr(ir, "shaper", None)
+        if shaper is not None and term.index in shaper.indices:
+            return f"rs[{term.index}]"   # the shaped reference
         return f"ref[{term.index}]"
     return f"meas[{term.index - ir.nr}]"
 
@@ -276,6 +279,69 @@ def c_flag(flag: bool) -> str:
     return "1u" if flag else "0u"
 
 
+def c_shaper_calls(ir: ControllerIR, y: str, d: str) -> list[str]:
+    """The statements of ``name_shape_``: each shaped reference clamped and moved.
+
+    ``y`` and ``d`` name the arrays of the shaper's state (shaped references, last moves);
+    the statements read ``ref[]`` and write ``rs[]`` (shaped references) and ``dn[]``
+    (moves), through ``name_shape1_`` with the reference's constants.
+
+    >>> from types import SimpleNamespace as N
+    >>> q = N(index=0, magnitude=None, rate_step=0.5, accel_step=0.25, accel_twice=0.5)
+    >>> ir = N(name="c", ref_names=("u_ref",), shaper=N(refs=(q,)), dtype="float32",
+    ...        constants=(0.5, 0.25), const_index=lambda v: (0.5, 0.25).index(v))
+    >>> c_shaper_calls(ir, "y", "d")[0]
+    'rs[0] = c_shape1_(ref[0], y[0], d[0], c_k_[0], c_k_[1], c_k_[0], &dn[0]);  /* u_ref */'
+    """
+    out: list[str] = []
+    if ir.shaper is None:
+        return out
+    real = f"{ir.name}_real_t"
+    for k, q in enumerate(ir.shaper.refs):
+        i = q.index
+        name = c_comment(ir.ref_names[i])
+        args = (f"{y}[{k}], {d}[{k}], {c_const(q.rate_step, ir)}, {c_const(q.accel_step, ir)}, "
+                f"{c_const(q.accel_twice, ir)}, &dn[{k}]")
+        if q.magnitude is None:
+            out.append(f"rs[{i}] = {ir.name}_shape1_(ref[{i}], {args});  /* {name} */")
+            continue
+        m = c_const(q.magnitude, ir)
+        out += ["{", f"    {real} t = ref[{i}];  /* {name}, clamped to its magnitude */",
+                f"    if (t > {m}) {{", f"        t = {m};", f"    }} else if (t < -{m}) {{",
+                f"        t = -{m};", "    } else {", "        /* within it */", "    }",
+                f"    rs[{i}] = {ir.name}_shape1_(t, {args});", "}"]
+    return out
+
+
+def c_shaper_start(ir: ControllerIR) -> list[str]:
+    """The statements that restart the shaper at rest at each (clamped) reference.
+
+    They write ``sy0[]`` and ``sd0[]`` (the start ``name_reset`` hands ``name_reset_at_``).
+    """
+    out: list[str] = []
+    if ir.shaper is None:
+        return out
+    zero = c_real(0.0, ir.dtype)
+    for k, q in enumerate(ir.shaper.refs):
+        i = q.index
+        out.append(f"sy0[{k}] = ref[{i}];  /* {c_comment(ir.ref_names[i])} */")
+        if q.magnitude is not None:
+            m = c_const(q.magnitude, ir)
+            out += [f"if (sy0[{k}] > {m}) {{", f"    sy0[{k}] = {m};",
+                    f"}} else if (sy0[{k}] < -{m}) {{", f"    sy0[{k}] = -{m};", "} else {",
+                    "    /* within its magnitude */", "}"]
+        out.append(f"sd0[{k}] = {zero};")
+    return out
+
+
+def c_shaper_commit(ir: ControllerIR) -> list[str]:
+    """The step's commit of the shaper's state: the shaped references and their moves."""
+    if ir.shaper is None:
+        return []
+    return [line for k, q in enumerate(ir.shaper.refs)
+            for line in (f"s->sy[{k}] = rs[{q.index}];", f"s->sd[{k}] = dn[{k}];")]
+
+
 def has_limits(ir: ControllerIR) -> bool:
     """True when any command has limits."""
     return any(c.high is not None for c in ir.commands)
@@ -285,4 +351,4 @@ FILTERS = {f.__name__: f for f in (
     c_real, c_real_round, c_real_macro, c_bits, c_comment, c_statements, c_macro, c_const,
     c_input, c_any_not_finite, c_zero_probe, c_probe_is_finite, c_input_exprs, c_result_exprs,
     c_type, c_bits_type, c_max, c_alloc, c_hash32, c_pad, c_flag, c_abs_mask, c_upper_type,
-    c_sign_bit, has_limits)}
+    c_sign_bit, has_limits, c_shaper_calls, c_shaper_start, c_shaper_commit)}

@@ -10,6 +10,9 @@ Schedule semantics (shared by :mod:`cdmgen.codegen.reference` and the C template
 
 1. NaN policy ``hold``: if any used input is not finite, set status bit 1, count the fault,
    output the last command, keep the state, return.
+1b. Reference shaper (optional, :class:`ShaperIR`): each shaped reference ``r_i`` is
+   replaced by its shaped value ``rs_i`` (see :class:`ShaperIR` for the arithmetic); the
+   sums below read ``rs_i`` where they read ``r_i``.
 2. For each command j: ``u_j`` = its output sum, evaluated left to right
    (``acc = t0; acc = acc + t1; ...``, each product rounded to the target type).
 3. Limits: ``us_j = clamp(u_j)``; ``sat_j`` = +1 above, -1 below, 0 inside.
@@ -19,7 +22,7 @@ Schedule semantics (shared by :mod:`cdmgen.codegen.reference` and the C template
    below); ``back_calculation`` adds ``L_j (us_j - u_j)`` to the reset state.
 6. NaN policy ``hold``: if any ``u_j`` or ``xn_i`` is not finite, set status bit 2, count
    the fault, output the last command, keep the state, return.
-7. Commit ``x = xn``, remember and output ``us``.
+7. Commit ``x = xn`` (and the shaper's state), remember and output ``us``.
 """
 
 from __future__ import annotations
@@ -105,6 +108,77 @@ class CommandIR:
 
 
 @dataclass(frozen=True)
+class ShapedRefIR:
+    """One shaped reference: its limits per step, in the target type.
+
+    Attributes
+    ----------
+    index : int
+        The reference's index in ``ref[]``.
+    magnitude : float or None
+        The target is clamped to ``[-magnitude, magnitude]`` (None: not clamped).
+    rate_step : float
+        Largest move per step ``R T`` (> 0).
+    accel_step : float
+        Largest change of the move per step ``A T^2`` (> 0, at most ``rate_step``).
+    accel_twice : float
+        ``2 accel_step`` (exact), the braking test's constant.
+    rate, accel : float
+        The limits per second [unit/s] and [unit/s^2] they come from (float64, a record).
+    sized : str
+        ``auto`` (sized from the loop) or ``given`` (from the config).
+    """
+
+    index: int
+    magnitude: float | None
+    rate_step: float
+    accel_step: float
+    accel_twice: float
+    rate: float
+    accel: float
+    sized: str = "auto"
+
+
+@dataclass(frozen=True)
+class ShaperIR:
+    """The reference shaper: a rate- and acceleration-limited (and clamped) reference.
+
+    Per shaped reference, with state ``y`` (the shaped reference of the last step) and
+    ``d`` (its last move), all in the target type, in this order:
+
+    1. ``t = r``, clamped to ``[-M, M]`` (``t > M``: ``M``, else ``t < -M``: ``-M``);
+    2. ``e = t - y``;
+    3. capture: when ``e <= A`` and ``e >= -A`` and ``e - d <= A`` and ``e - d >= -A``
+       (``A`` the move's largest change), the move is ``dn = e``;
+    4. else, towards the target (``E = |e|``, ``D = d`` or ``-d`` when ``e < 0``), the
+       first candidate ``c`` of ``min(D + A, R)``, ``min(D, R)``, ``D - A`` that is
+       ``c <= 0`` or ``c * (c + A) <= 2A * E`` (it can still stop before the target at
+       ``A`` per step); ``dn = c`` (``-c`` when ``e < 0``);
+    5. ``rs = t - (e - dn)``; the state becomes ``y = rs``, ``d = dn``.
+
+    So ``|rs_k - rs_(k-1)| <= R`` and ``|d_k - d_(k-1)| <= A`` (to rounding), the target is
+    reached exactly, and ``y = t, d = 0`` is a fixed point. ``name_reset`` restarts it at
+    rest at its (clamped) reference; a supervisor switch hands the outgoing mode's shaped
+    references over (:mod:`cdmgen.codegen.supervisor_ir`).
+
+    Attributes
+    ----------
+    refs : tuple of ShapedRefIR
+        In ascending reference order.
+    margin : float
+        The share of each command's travel the automatic sizing left to the feedback.
+    """
+
+    refs: tuple[ShapedRefIR, ...]
+    margin: float = 0.0
+
+    @property
+    def indices(self) -> tuple[int, ...]:
+        """The shaped references' indices in ``ref[]``."""
+        return tuple(r.index for r in self.refs)
+
+
+@dataclass(frozen=True)
 class ControllerIR:
     """The frozen controller IR (see the module docstring for the step's semantics).
 
@@ -151,6 +225,10 @@ class ControllerIR:
         Generator version.
     warning : str
         Empty, or why this controller is generated although a check failed.
+    shaper : ShaperIR or None
+        The reference shaper (None: none; then absent from the JSON and the hash).
+    selftest_shaper : tuple of tuple of float
+        With a shaper: its state ``(y..., d...)`` after each known-answer step.
     """
 
     name: str
@@ -177,12 +255,25 @@ class ControllerIR:
     warning: str = ""
     abi_version: int = ABI_VERSION
     constants: tuple[float, ...] = ()
+    shaper: ShaperIR | None = None
+    selftest_shaper: tuple[tuple[float, ...], ...] = ()
     _hash: str = field(default="", compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.constants:
             object.__setattr__(self, "constants", constant_table(self))
         validate(self)
+
+    @property
+    def ns(self) -> int:
+        """Number of shaped references (0 without a shaper)."""
+        return 0 if self.shaper is None else len(self.shaper.refs)
+
+    @property
+    def shaped(self) -> dict[int, int]:
+        """Reference index -> its position among the shaped references."""
+        return {} if self.shaper is None else {r.index: k for k, r in
+                                               enumerate(self.shaper.refs)}
 
     def const_index(self, value: float) -> int:
         """Index of a value in the constant table (coefficient magnitudes and limits)."""
@@ -232,10 +323,12 @@ class ControllerIR:
     def with_selftest(self, inputs: tuple[tuple[float, ...], ...],
                       outputs: tuple[tuple[float, ...], ...],
                       states: tuple[tuple[float, ...], ...],
-                      fresh: tuple[bool, ...]) -> ControllerIR:
+                      fresh: tuple[bool, ...],
+                      shaper: tuple[tuple[float, ...], ...] = ()) -> ControllerIR:
         """A copy with the known-answer vector attached."""
         return replace(self, selftest_inputs=inputs, selftest_outputs=outputs,
-                       selftest_states=states, selftest_fresh=fresh, _hash="", constants=())
+                       selftest_states=states, selftest_fresh=fresh, selftest_shaper=shaper,
+                       _hash="", constants=())
 
 
 def constant_table(ir: ControllerIR) -> tuple[float, ...]:
@@ -254,7 +347,43 @@ def constant_table(ir: ControllerIR) -> tuple[float, ...]:
         for v in (c.low, c.high, c.aw_gain):
             if v is not None:
                 seen.setdefault(v, None)
+    if ir.shaper is not None:
+        for sr in ir.shaper.refs:
+            for v in (sr.magnitude, sr.rate_step, sr.accel_step, sr.accel_twice):
+                if v is not None:
+                    seen.setdefault(v, None)
     return tuple(seen)
+
+
+def _check_shaper(ir: ControllerIR) -> None:
+    sh = ir.shaper
+    if sh is None:
+        if ir.selftest_shaper:
+            raise ValueError("shaper self-test states without a shaper")
+        return
+    idx = [r.index for r in sh.refs]
+    if not idx or idx != sorted(set(idx)) or not all(0 <= i < ir.nr for i in idx):
+        raise ValueError("shaper: reference indices ascending, each once")
+    for r in sh.refs:
+        vals = [r.rate_step, r.accel_step, r.accel_twice] + (
+            [] if r.magnitude is None else [r.magnitude])
+        for v in vals:
+            if not (np.isfinite(v) and v > 0.0) or round_to(v, ir.dtype) != v:
+                raise ValueError(f"shaper of {ir.ref_names[r.index]}: limit {v!r}")
+        if not r.accel_step <= r.rate_step:
+            raise ValueError(f"shaper of {ir.ref_names[r.index]}: the acceleration per step "
+                             "must not exceed the rate per step")
+        if r.accel_twice != 2.0 * r.accel_step:
+            raise ValueError("shaper: accel_twice is 2 accel_step")
+        if r.sized not in ("auto", "given"):
+            raise ValueError("shaper: sized")
+        if ir.nan_policy == "hold" and r.index not in ir.checked_inputs:
+            raise ValueError("shaper: a shaped reference is a checked input")
+    if not 0.0 <= sh.margin < 1.0:
+        raise ValueError("shaper: margin")
+    if len(ir.selftest_shaper) not in (0, len(ir.selftest_inputs)) or any(
+            len(row) != 2 * len(sh.refs) for row in ir.selftest_shaper):
+        raise ValueError("shaper self-test states")
 
 
 def _check_sum(s: Sum, nx: int, nv: int, dtype: str, where: str) -> None:
@@ -340,6 +469,7 @@ def validate(ir: ControllerIR) -> None:
         raise ValueError("selftest vectors")
     if any(len(row) != ir.nx for row in ir.selftest_states):
         raise ValueError("selftest state width")
+    _check_shaper(ir)
     if ir.constants != constant_table(ir):
         raise ValueError("constant table does not match the schedule")
     if len({n.upper() for n in (*ir.ref_names, *ir.meas_names, *ir.cmd_names)}) != \
@@ -347,6 +477,15 @@ def validate(ir: ControllerIR) -> None:
         raise ValueError("signal names must differ in more than letter case (macros)")
     if "/" in ir.source or "\\" in ir.source:
         raise ValueError("source must be a bare file name (no directories)")
+
+
+#: Fields added after the first release, left out of the JSON (and the hash) when absent, so
+#: that an IR without them keeps the hash it had before they existed.
+OPTIONAL_FIELDS = frozenset({"shaper", "selftest_shaper"})
+
+
+def _absent(v: Any) -> bool:
+    return v is None or (isinstance(v, list | tuple) and len(v) == 0)
 
 
 def canonical_json(ir: Any) -> dict[str, Any]:
@@ -366,7 +505,8 @@ def canonical_json(ir: Any) -> dict[str, Any]:
         if isinstance(o, float):
             return o.hex()
         if isinstance(o, dict):
-            return {k: conv(v) for k, v in o.items() if k != "_hash"}
+            return {k: conv(v) for k, v in o.items() if k != "_hash"
+                    and not (k in OPTIONAL_FIELDS and _absent(v))}
         if isinstance(o, list | tuple):
             return [conv(v) for v in o]
         return o

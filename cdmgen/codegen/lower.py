@@ -10,7 +10,7 @@ from ..config.core import Config
 from ..config.schema import check_c_identifier
 from ..errors import DesignError
 from .discretize import DiscreteController
-from .ir import CommandIR, ControllerIR, Sum, Term, round_to
+from .ir import CommandIR, ControllerIR, ShaperIR, Sum, Term, round_to
 from .reference import Reference
 
 SELFTEST_SEED = 20240611
@@ -100,7 +100,8 @@ def _check_signal_names(ref_names: tuple[str, ...], meas_names: tuple[str, ...],
 
 def lower(cfg: Config, dc: DiscreteController, ref_names: tuple[str, ...],
           meas_names: tuple[str, ...], cmd_names: tuple[str, ...], tau: float | None,
-          banner: tuple[str, ...] = (), warning: str = "") -> ControllerIR:
+          banner: tuple[str, ...] = (), warning: str = "", shaper: ShaperIR | None = None
+          ) -> ControllerIR:
     """Build the IR of a discrete controller for the config's code generation options.
 
     Parameters
@@ -117,6 +118,8 @@ def lower(cfg: Config, dc: DiscreteController, ref_names: tuple[str, ...],
         Design summary lines.
     warning : str
         Non-empty when the controller is generated despite a failed check.
+    shaper : ShaperIR or None
+        The reference shaper, in the target type (:mod:`cdmgen.codegen.shaper` sizes it).
 
     Returns
     -------
@@ -175,14 +178,14 @@ def lower(cfg: Config, dc: DiscreteController, ref_names: tuple[str, ...],
             steady[c.reset_state] = None  # solved from the held command
     updates = [Sum(tuple(_terms(r.a[i], r.b[i]))) for i in range(r.nx)]
     used = sorted({t.index for s in (*outputs, *updates, *(x for x in steady if x))
-                   for t in s.terms if t.src == "v"})
+                   for t in s.terms if t.src == "v"} | set(shaper.indices if shaper else ()))
     ir = ControllerIR(
         name=cfg.name, dtype=dtype, sample_time=dc.sample_time, ref_names=ref_names,
         meas_names=meas_names, cmd_names=cmd_names, state_labels=tuple(labels),
         outputs=tuple(outputs), updates=tuple(updates), steady=tuple(steady),
         commands=tuple(commands), anti_windup=cg.anti_windup, nan_policy=cg.nan_policy,
         checked_inputs=tuple(used), banner=banner, source=_bare_name(cfg.source.name),
-        warning=warning)
+        warning=warning, shaper=shaper)
     return _with_selftest(ir, cg.selftest_steps)
 
 
@@ -277,6 +280,7 @@ def _with_selftest(ir: ControllerIR, steps: int) -> ControllerIR:
         v = np.zeros(ir.nv)
         v[i] = value
         plan.append((True, v))
+    plan += _shaper_plan(ir)
     for k in range(steps):
         v = rng.standard_normal(ir.nv) * scale
         if steps >= 8 and k in (steps // 4, steps // 4 + 1):
@@ -287,15 +291,45 @@ def _with_selftest(ir: ControllerIR, steps: int) -> ControllerIR:
     ins: list[tuple[float, ...]] = []
     outs: list[tuple[float, ...]] = []
     states: list[tuple[float, ...]] = []
+    shaped: list[tuple[float, ...]] = []
     fresh: list[bool] = []
     st = ref.init()
     for is_fresh, v in plan:
         if is_fresh:
             st = ref.init()
-        vals = tuple(float(f(x)) for x in v)
+        with np.errstate(over="ignore"):
+            vals = tuple(float(f(x)) for x in v)
         cmd = ref.step(st, vals[: ir.nr], vals[ir.nr:])
         ins.append(vals)
         outs.append(tuple(float(c) for c in cmd))
         states.append(tuple(float(x) for x in st.x))
+        if ir.shaper is not None:
+            shaped.append(tuple(float(x) for x in (*st.sy, *st.sd)))
         fresh.append(is_fresh)
-    return ir.with_selftest(tuple(ins), tuple(outs), tuple(states), tuple(fresh))
+    return ir.with_selftest(tuple(ins), tuple(outs), tuple(states), tuple(fresh),
+                            tuple(shaped))
+
+
+def _shaper_plan(ir: ControllerIR) -> list[tuple[bool, np.ndarray]]:
+    """Known-answer steps that drive every shaped reference through its limits.
+
+    Per shaped reference, from ``name_init``: a step far beyond its magnitude (clamped, four
+    steps accelerating at its limit), then back to zero (braking, the other sign), far
+    below (clamped the other way), zero, a small step that it captures in one move, and
+    (with the hold policy) a NaN. Commands and the shaper's state are compared after each
+    step. (Its rate limit is reached from the states of ``cdmgen wcet``'s vectors and in
+    verify's scenarios: from rest it takes ``R / (A T)`` steps.)
+    """
+    out: list[tuple[bool, np.ndarray]] = []
+    if ir.shaper is None:
+        return out
+    for q in ir.shaper.refs:
+        big = 4.0 * q.magnitude if q.magnitude is not None else 1e3 * q.rate_step
+        seq = [big] * 4 + [0.0] * 3 + [-big] * 3 + [0.0] * 2 + [0.25 * q.accel_step] * 2
+        if ir.nan_policy == "hold":
+            seq.append(float("nan"))
+        for k, val in enumerate(seq):
+            v = np.zeros(ir.nv)
+            v[q.index] = val
+            out.append((k == 0, v))
+    return out

@@ -33,6 +33,9 @@ class State:
     fault_count: int = 0
     status: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    #: the reference shaper's state: shaped references and their last moves (``sy``, ``sd``)
+    sy: list[Any] = field(default_factory=list)
+    sd: list[Any] = field(default_factory=list)
 
 
 def exact_reset_exists(part: float, h: float, dtype: str, span: int = 64) -> bool:
@@ -78,6 +81,11 @@ class Reference:
         self._lo = [None if c.low is None else r(c.low) for c in ir.commands]
         self._hi = [None if c.high is None else r(c.high) for c in ir.commands]
         self._aw = [None if c.aw_gain is None else r(c.aw_gain) for c in ir.commands]
+        sh = ir.shaper
+        #: per shaped reference: index, magnitude (or None), rate, accel and 2 accel per step
+        self._shp = [] if sh is None else [
+            (q.index, None if q.magnitude is None else r(q.magnitude), r(q.rate_step),
+             r(q.accel_step), r(q.accel_twice)) for q in sh.refs]
 
     # ------------------------------------------------------------------ helpers
     def finite(self, v: Any) -> bool:
@@ -110,7 +118,66 @@ class Reference:
     def init(self) -> State:
         """``name_init``: zero state and commands, no faults."""
         r = self.real
-        return State(x=[r(0.0)] * self.ir.nx, cmd=[r(0.0)] * self.ir.nu)
+        return State(x=[r(0.0)] * self.ir.nx, cmd=[r(0.0)] * self.ir.nu,
+                     sy=[r(0.0)] * self.ir.ns, sd=[r(0.0)] * self.ir.ns)
+
+    # ------------------------------------------------------------------ shaper
+    @staticmethod
+    def _stops(c: Any, a: Any, a2: Any, dist: Any) -> bool:
+        """Whether a move ``c`` towards a target ``dist`` away can still stop before it."""
+        if c <= 0:
+            return True
+        q = c + a
+        return bool(c * q <= a2 * dist)
+
+    def shape_one(self, t: Any, y: Any, d: Any, rate: Any, a: Any, a2: Any) -> tuple[Any, Any]:
+        """One shaped reference's step (:class:`~cdmgen.codegen.ir.ShaperIR`): ``(rs, dn)``."""
+        with np.errstate(all="ignore"):
+            e = t - y
+            de = e - d
+            if e <= a and e >= -a and de <= a and de >= -a:
+                m = e
+            else:
+                dist, v, neg = e, d, False
+                if e < 0:
+                    dist, v, neg = -e, -d, True
+                c = v + a
+                if c > rate:
+                    c = rate
+                if not self._stops(c, a, a2, dist):
+                    c = v
+                    if c > rate:
+                        c = rate
+                    if not self._stops(c, a, a2, dist):
+                        c = v - a
+                m = -c if neg else c
+            return t - (e - m), m
+
+    def target(self, k: int, r: Any) -> Any:
+        """The target of shaped reference ``k``: ``r`` clamped to its magnitude."""
+        mag = self._shp[k][1]
+        if mag is not None:
+            if r > mag:
+                return mag
+            if r < -mag:
+                return -mag
+        return r
+
+    def shape(self, sy: Sequence[Any], sd: Sequence[Any], ref: Sequence[Any]
+              ) -> tuple[list[Any], list[Any]]:
+        """The shaped references (every reference, unshaped ones as given) and the moves."""
+        rs = list(ref)
+        dn = []
+        for k, (i, _mag, rate, a, a2) in enumerate(self._shp):
+            rs[i], m = self.shape_one(self.target(k, ref[i]), sy[k], sd[k], rate, a, a2)
+            dn.append(m)
+        return rs, dn
+
+    def rest_start(self, ref: Sequence[Any]) -> tuple[list[Any], list[Any]]:
+        """The shaper state ``name_reset`` starts from: at rest at each (clamped) reference."""
+        r = self.real
+        return ([self.target(k, ref[q[0]]) for k, q in enumerate(self._shp)],
+                [r(0.0)] * len(self._shp))
 
     # ------------------------------------------------------------------ step
     def step(self, s: State, ref: Sequence[Any], meas: Sequence[Any]) -> list[Any]:
@@ -122,6 +189,10 @@ class Reference:
             for i in ir.checked_inputs:
                 if not self.finite(v[i]):
                     return self._hold(s, STATUS_NONFINITE_INPUT)
+        dn: list[Any] = []
+        if self._shp:
+            shaped, dn = self.shape(s.sy, s.sd, v[:ir.nr])
+            v[:ir.nr] = shaped
         u = [self._sum(t, s.x, v) for t in self._terms["out"]]
         us: list[Any] = []
         sat: list[int] = []
@@ -161,6 +232,9 @@ class Reference:
         s.x = xn
         s.cmd = us
         s.status = status
+        if self._shp:
+            s.sy = [v[q[0]] for q in self._shp]
+            s.sd = dn
         return list(us)
 
     def _hold(self, s: State, bit: int) -> list[Any]:
@@ -174,8 +248,18 @@ class Reference:
               ) -> int:
         """``name_reset``: bumpless transfer; the next step with the same inputs outputs ``hold``.
 
-        Returns 0, or -1 (state untouched) when ``hold`` or a used input is not finite or
-        the reset state would overflow.
+        The shaper (if any) restarts at rest at each (clamped) reference. Returns 0, or -1
+        (state untouched) when ``hold`` or a used input is not finite or the reset state
+        would overflow.
+        """
+        return self.reset_at(s, hold, ref, meas, None)
+
+    def reset_at(self, s: State, hold: Sequence[Any], ref: Sequence[Any], meas: Sequence[Any],
+                 start: tuple[Sequence[Any], Sequence[Any]] | None) -> int:
+        """:meth:`reset` with the shaper starting from ``start = (sy, sd)`` (a hand-over).
+
+        The controller state is set for the shaped references the next step computes from
+        that start, so that step outputs ``hold``; ``None`` starts at rest at the references.
         """
         ir = self.ir
         r = self.real
@@ -184,6 +268,12 @@ class Reference:
         if not all(self.finite(a) for a in hv) or not all(self.finite(v[i])
                                                          for i in ir.checked_inputs):
             return -1
+        sy0: list[Any] = []
+        sd0: list[Any] = []
+        if self._shp:
+            sy0, sd0 = self.rest_start(v[:ir.nr]) if start is None else \
+                ([r(a) for a in start[0]], [r(a) for a in start[1]])
+            v[:ir.nr] = self.shape(sy0, sd0, v[:ir.nr])[0]
         x = [r(0.0)] * ir.nx
         for i, st in enumerate(ir.steady):
             if st is not None and st.terms:
@@ -208,12 +298,19 @@ class Reference:
         s.x = x
         s.cmd = cmd_out
         s.status = 0
+        if self._shp:
+            s.sy, s.sd = sy0, sd0
         return 0
 
     def reset_rest(self, s: State, ref: Sequence[Any], meas: Sequence[Any], j: int = 0) -> Any:
-        """The command ``j`` without its reset-state term, for the current state and inputs."""
+        """The command ``j`` without its reset-state term, for the current state and inputs.
+
+        With a shaper, the references are those a reset restarting it at rest gives.
+        """
         r = self.real
         v = [r(a) for a in ref] + [r(a) for a in meas]
+        if self._shp:
+            v[:self.ir.nr] = self.shape(*self.rest_start(v[:self.ir.nr]), v[:self.ir.nr])[0]
         terms = self._terms["out"][j][:-1]
         with np.errstate(all="ignore"):
             return self._sum(terms, s.x, v) if terms else r(0.0)

@@ -37,7 +37,8 @@ class BatchState:
     Attributes
     ----------
     x : ndarray
-        States, (nx, N), target type.
+        States, (nx + 2 ns, N), target type: the controller's ``x``, then with a reference
+        shaper its shaped references ``sy`` and their last moves ``sd`` (ns rows each).
     cmd : ndarray
         Last commands, (nu, N), target type.
     fault_count : ndarray
@@ -84,6 +85,12 @@ class BatchReference:
         self._lo: list[Any] = [None if c.low is None else r(c.low) for c in ir.commands]
         self._hi: list[Any] = [None if c.high is None else r(c.high) for c in ir.commands]
         self._aw: list[Any] = [None if c.aw_gain is None else r(c.aw_gain) for c in ir.commands]
+        sh = ir.shaper
+        self._shp = [] if sh is None else [
+            (q.index, None if q.magnitude is None else r(q.magnitude), r(q.rate_step),
+             r(q.accel_step), r(q.accel_twice)) for q in sh.refs]
+        #: rows of ``BatchState.x``: the controller's states, then the shaper's
+        self.nxb = ir.nx + 2 * ir.ns
         self._plan()
 
     # ------------------------------------------------------------------ helpers
@@ -116,8 +123,57 @@ class BatchReference:
     def init(self, n: int) -> BatchState:
         """``name_init`` on N lanes: zero state and commands, no faults."""
         r = self.dtype
-        return BatchState(np.zeros((self.ir.nx, n), dtype=r), np.zeros((self.ir.nu, n), dtype=r),
+        return BatchState(np.zeros((self.nxb, n), dtype=r), np.zeros((self.ir.nu, n), dtype=r),
                           np.zeros(n, dtype=np.uint32), np.zeros(n, dtype=np.uint8))
+
+    # ------------------------------------------------------------------ shaper
+    def _target(self, k: int, ref: Lanes) -> Lanes:
+        mag = self._shp[k][1]
+        if mag is None:
+            return ref
+        return np.where(ref > mag, mag, np.where(ref < -mag, -mag, ref))
+
+    def _shape(self, sh: Lanes, v: Lanes) -> tuple[Lanes, Lanes]:
+        """Shaped inputs (a copy of ``v`` with the shaped references) and the new shaper rows.
+
+        The scalar :meth:`Reference.shape_one`, lane by lane, as selections.
+        """
+        ns = len(self._shp)
+        out = v.copy()
+        new = np.empty_like(sh)
+        with np.errstate(all="ignore"):
+            for k, (i, _mag, rate, a, a2) in enumerate(self._shp):
+                t = self._target(k, v[i])
+                y, d = sh[k], sh[ns + k]
+                e = t - y
+                de = e - d
+                cap = (e <= a) & (e >= -a) & (de <= a) & (de >= -a)
+                neg = e < 0
+                dist = np.where(neg, -e, e)
+                vel = np.where(neg, -d, d)
+                c1 = vel + a
+                c1 = np.where(c1 > rate, rate, c1)
+                ok1 = (c1 <= 0) | (c1 * (c1 + a) <= a2 * dist)
+                c2 = np.where(vel > rate, rate, vel)
+                ok2 = (c2 <= 0) | (c2 * (c2 + a) <= a2 * dist)
+                c = np.where(ok1, c1, np.where(ok2, c2, vel - a))
+                m = np.where(cap, e, np.where(neg, -c, c))
+                out[i] = t - (e - m)
+                new[k] = out[i]
+                new[ns + k] = m
+        return out, new
+
+    def rest_inputs(self, v: Lanes) -> tuple[Lanes, Lanes]:
+        """The inputs ``name_reset`` computes with, and its start's shaper rows.
+
+        The shaper starts at rest at each (clamped) reference.
+        """
+        ns = len(self._shp)
+        start = np.zeros((2 * ns, v.shape[1]), dtype=self.dtype)
+        for k, (i, *_rest) in enumerate(self._shp):
+            start[k] = self._target(k, v[i])
+        shaped, _new = self._shape(start, v)
+        return shaped, start
 
     def inputs(self, ref: Lanes, meas: Lanes) -> Lanes:
         """``v = [ref; meas]`` as (nv, N) values of the target type (round to nearest)."""
@@ -201,7 +257,10 @@ class BatchReference:
                 bad_in = ~np.isfinite(vc).all(axis=0)
             else:
                 bad_in = None
-            z[:nx] = s.x
+            sh_new = None
+            if self._shp:
+                v, sh_new = self._shape(s.x[nx:], v)
+            z[:nx] = s.x[:nx]
             z[nx:nx + ir.nv] = v
             np.take(z, self._rows, axis=0, out=prod.reshape(-1, n), mode="clip")
             np.multiply(prod, self._coef, out=prod)
@@ -213,7 +272,7 @@ class BatchReference:
                 for i in range(2, self._depth):
                     np.add(sums, prod[i], out=sums)
             u, xn = sums[:nu], sums[nu:]
-            x = s.x
+            x = s.x[:nx]
             status = np.zeros(n, dtype=np.uint8)
             if self._limited:
                 up = u > self._hi_b                 # +/-inf for an absent limit: never
@@ -256,13 +315,15 @@ class BatchReference:
                     held = bad_res
                 if held.any():
                     xnew[:, held] = x[:, held]
+                    if sh_new is not None:
+                        sh_new[:, held] = s.x[nx:, held]
                     us[:, held] = s.cmd[:, held]
                     if bad_in is not None:
                         status[bad_in] = STATUS_NONFINITE_INPUT
                     status[bad_res] = STATUS_NONFINITE_RESULT
                     fc = s.fault_count
                     fc[held & (fc < UINT32_MAX)] += np.uint32(1)
-        s.x = xnew
+        s.x = xnew if sh_new is None else np.vstack([xnew, sh_new])
         s.cmd = us
         s.status = status
         return us.copy()
@@ -296,6 +357,9 @@ class BatchReference:
                 ok &= self.finite(hold[j])
             for i in ir.checked_inputs:
                 ok &= self.finite(v[i])
+            start = None
+            if self._shp:
+                v, start = self.rest_inputs(v)
             x = [np.zeros(n, dtype=self.dtype) for _ in range(ir.nx)]
             for i, st in enumerate(self._steady):
                 if st:
@@ -317,6 +381,8 @@ class BatchReference:
             for a in x:
                 ok &= self.finite(a)
         xs = np.array(x, dtype=self.dtype).reshape(ir.nx, n)
+        if start is not None:
+            xs = np.vstack([xs, start])
         cs = np.array(cmd_out, dtype=self.dtype).reshape(ir.nu, n)
         s.x[:, ok] = xs[:, ok]
         s.cmd[:, ok] = cs[:, ok]

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .schema import Node
+from .schema import Node, check_c_identifier
 
 DISCRETE_METHODS = ("tustin", "zoh", "matched")
 DTYPES = ("float32", "float64")
@@ -56,6 +56,58 @@ class DiscretizationSpec:
     computation_delay: bool = False
 
 
+SHAPER_KEYS = ("rate", "accel", "magnitude")
+
+
+@dataclass(frozen=True)
+class ShapedRefSpec:
+    """One reference of the reference shaper (``codegen.reference_shaper.REF``).
+
+    Attributes
+    ----------
+    name : str
+        The reference signal (``u_ref``).
+    auto : bool
+        Sized from the command limits and the loop (``REF: auto``, or ``reference_shaper:
+        auto``); the limits below are then unused.
+    rate : float
+        Largest rate of the shaped reference [reference unit / s].
+    accel : float
+        Largest acceleration of the shaped reference [reference unit / s^2].
+    magnitude : float or None
+        Largest magnitude of the shaped reference [reference unit] (None: unbounded).
+    """
+
+    name: str
+    auto: bool = True
+    rate: float = 0.0
+    accel: float = 0.0
+    magnitude: float | None = None
+
+
+@dataclass(frozen=True)
+class ShaperSpec:
+    """The reference shaper (``codegen.reference_shaper``; see docs/guide/shaper.md).
+
+    Attributes
+    ----------
+    mode : str
+        ``none`` (default: no shaper, the C is what it was without one), ``auto`` (every
+        reference that moves a limited command, sized automatically) or ``given`` (the
+        references of ``refs``).
+    refs : tuple of ShapedRefSpec
+        With ``given``: the shaped references, each sized (``auto``) or set.
+    """
+
+    mode: str = "none"
+    refs: tuple[ShapedRefSpec, ...] = ()
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any reference is shaped."""
+        return self.mode != "none"
+
+
 @dataclass(frozen=True)
 class CodegenSpec:
     """Generated C options (``codegen``).
@@ -74,6 +126,8 @@ class CodegenSpec:
         ``hold`` (default: keep state and last command, raise a flag) or ``none``.
     selftest_steps : int
         Length of the known-answer vector in ``name_selftest()``.
+    reference_shaper : ShaperSpec
+        The generated reference shaper (default: none).
     """
 
     dtype: str = "float32"
@@ -82,6 +136,7 @@ class CodegenSpec:
     tracking_time: float | None = None
     nan_policy: str = "hold"
     selftest_steps: int = 16
+    reference_shaper: ShaperSpec = field(default_factory=ShaperSpec)
 
     def unknown_limit(self, commands: tuple[str, ...] | list[str]) -> tuple[str, str] | None:
         """The first limit on a signal that is not a command, as ``(message, key)``.
@@ -311,7 +366,7 @@ def parse_codegen(node: Node | None) -> CodegenSpec:
     if node is None:
         return CodegenSpec()
     node.mapping(("dtype", "limits", "anti_windup", "tracking_time", "nan_policy",
-                  "selftest_steps"))
+                  "selftest_steps", "reference_shaper"))
     dt = node.child("dtype")
     lim = node.child("limits")
     aw = node.child("anti_windup")
@@ -336,7 +391,47 @@ def parse_codegen(node: Node | None) -> CodegenSpec:
     return CodegenSpec(dtype=dt.string(DTYPES) if dt else "float32", limits=tuple(limits),
                        anti_windup=anti, tracking_time=tt.number(positive=True) if tt else None,
                        nan_policy=nan.string(NAN_POLICIES) if nan else "hold",
-                       selftest_steps=st.integer(minimum=1, maximum=256) if st else 16)
+                       selftest_steps=st.integer(minimum=1, maximum=256) if st else 16,
+                       reference_shaper=parse_shaper(node.child("reference_shaper")))
+
+
+def parse_shaper(node: Node | None) -> ShaperSpec:
+    """Read ``codegen.reference_shaper``: ``none``, ``auto`` or a mapping per reference.
+
+    Each entry is ``auto`` or ``{rate, accel, magnitude}`` (rate [unit/s] and accel
+    [unit/s^2] required, magnitude [unit] optional).
+    """
+    if node is None:
+        return ShaperSpec()
+    if isinstance(node.value, str):
+        mode = node.string(("none", "auto"))
+        return ShaperSpec(mode=mode)
+    if not isinstance(node.value, dict) or not node.value:
+        raise node.error("must be none, auto or a mapping {reference: auto or {rate, accel, "
+                         "magnitude}}, e.g. {u_ref: {rate: 2, accel: 1}}")
+    refs = []
+    for k in node.value:
+        sub = node.req(k)
+        why = check_c_identifier(str(k), "reference signal name")
+        if why:
+            raise sub.error(why)
+        if isinstance(sub.value, str):
+            sub.string(("auto",))
+            refs.append(ShapedRefSpec(name=str(k)))
+            continue
+        sub.mapping(SHAPER_KEYS)
+        rate = sub.req("rate").number(positive=True)
+        accel = sub.req("accel").number(positive=True)
+        mag = sub.child("magnitude")
+        for what, v in (("rate", rate), ("accel", accel)):
+            if v > 1e30:
+                raise sub.req(what).error("must be below 1e30")
+        magnitude = mag.number(positive=True) if mag is not None else None
+        if magnitude is not None and magnitude > 1e30:
+            raise mag.error("must be below 1e30")  # type: ignore[union-attr]
+        refs.append(ShapedRefSpec(name=str(k), auto=False, rate=rate, accel=accel,
+                                  magnitude=magnitude))
+    return ShaperSpec(mode="given", refs=tuple(refs))
 
 
 def parse_verify(node: Node | None) -> VerifySpec:

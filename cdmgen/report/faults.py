@@ -106,7 +106,8 @@ def without_anti_windup(ir: ControllerIR) -> ControllerIR:
     """The same controller with its limits but no anti-windup (as verify compares it)."""
     return replace(ir, anti_windup="none", commands=tuple(
         replace(c, aw_gain=None) for c in ir.commands), selftest_inputs=(),
-        selftest_outputs=(), selftest_states=(), selftest_fresh=(), constants=(), _hash="")
+        selftest_outputs=(), selftest_states=(), selftest_fresh=(), selftest_shaper=(),
+        constants=(), _hash="")
 
 
 def _run(res: BuildResult, ir: ControllerIR, sc: Scenario) -> Trace:

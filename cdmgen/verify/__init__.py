@@ -390,7 +390,8 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
         figs["release_recovery_s"] = recovery_time(err, k1, band, t)
         ir0 = replace(res.ir, anti_windup="none", commands=tuple(
             replace(c, aw_gain=None) for c in res.ir.commands), selftest_inputs=(),
-            selftest_outputs=(), selftest_states=(), selftest_fresh=(), constants=(),
+            selftest_outputs=(), selftest_states=(), selftest_fresh=(), selftest_shaper=(),
+            constants=(),
             _hash="")
         step, trials = stuck_trials(sc, t, STUCK_RESOLUTION * res.config.verify.doublet.width)
         # the scenario without anti-windup rides in the batch of its candidate stuck times

@@ -66,6 +66,8 @@ class CBatch:
         fields = {"x": (self.dtype, (nxa // np.dtype(self.dtype).itemsize,)),
                   "cmd": (self.dtype, (ir.nu,)), "fault_count": (np.uint32, ()),
                   "status": (np.uint8, ())}
+        if ir.ns:
+            fields.update(sy=(self.dtype, (ir.ns,)), sd=(self.dtype, (ir.ns,)))
         dt = np.dtype({"names": list(fields), "formats": [fields[k] if fields[k][1] else
                                                           fields[k][0] for k in fields],
                        "offsets": [ffi.offsetof(st, k) for k in fields],
@@ -106,7 +108,7 @@ class CBatch:
 
     def state(self) -> BatchState:
         """The C states as arrays shaped like :class:`BatchState` (views, no copy)."""
-        return BatchState(self.view["x"][:, :self.ir.nx].T, self.view["cmd"].T,
+        return BatchState(c_rows(self.view, self.ir.nx), self.view["cmd"].T,
                           self.view["fault_count"], self.view["status"])
 
     def run_block(self, maps: PlantMaps, z: Array, pending: Array | None,
@@ -198,6 +200,19 @@ def _pool() -> ThreadPoolExecutor:
 
 #: Threads running the C's blocks (lane ranges) beside the reference's replay.
 THREADS = max(1, min(2, os.cpu_count() or 1))
+
+
+def c_rows(view: Lanes, nx: int) -> Lanes:
+    """The rows of :attr:`BatchState.x` from C states: ``x``, then the shaper's ``sy, sd``.
+
+    ``view`` is (..., N) of :attr:`CBatch.state_dtype`; the result is (..., nx + 2 ns, N)
+    (a view without a shaper, else a copy).
+    """
+    x = np.swapaxes(view["x"][..., :nx], -1, -2)
+    if "sy" not in (view.dtype.names or ()):
+        return x
+    return np.concatenate([x, np.swapaxes(view["sy"], -1, -2),
+                           np.swapaxes(view["sd"], -1, -2)], axis=-2)
 
 
 class RefBatch:
@@ -496,8 +511,10 @@ class _Checker:
             return  # every lane equal (the usual case): nothing to locate
         self._mark(k, same_bits(c_cmd, r_cmd), [f"command {n}" for n in ir.cmd_names],
                    c_cmd, r_cmd)
-        if ir.nx:
-            self._mark(k, same_bits(sc.x, sr.x), [f"x[{i}]" for i in range(ir.nx)], sc.x, sr.x)
+        if sc.x.shape[0]:
+            labels = [f"x[{i}]" for i in range(ir.nx)] + [
+                f"{w}[{q}] (shaper)" for w in ("sy", "sd") for q in range(ir.ns)]
+            self._mark(k, same_bits(sc.x, sr.x), labels, sc.x, sr.x)
         self._mark(k, same_bits(sc.cmd, sr.cmd), [f"cmd[{j}] (state)" for j in range(ir.nu)],
                    sc.cmd, sr.cmd)
         ints = np.vstack([sc.fault_count.astype(np.int64), sc.status.astype(np.int64)])
@@ -717,6 +734,8 @@ def _exact_checks(impl: RefBatch, ir: ControllerIR, hold: Lanes, v: Lanes,
     """After a reset: does an exact bumpless state value exist, per reset lane."""
     interp = impl.interp
     x = [impl.s.x[i] for i in range(ir.nx)]
+    if ir.ns:
+        v = interp.rest_inputs(v)[0]
     for lane in np.flatnonzero(lanes):
         ok = True
         for j, c in enumerate(ir.commands):

@@ -53,7 +53,8 @@ class Records:
     r_fc, r_st : ndarray
         The reference's fault counters (K, N) uint32 and status bytes (K, N) uint8.
     nx : int
-        Controller states (of the ``x`` array of the C's struct, the first nx count).
+        Rows of :attr:`BatchState.x`: the controller's states (the first of the ``x`` array
+        of the C's struct) and the shaper's (``sy``, ``sd``).
     """
 
     v: Lanes
@@ -74,9 +75,10 @@ class Records:
         kr = k if reference else 0
         return cls(np.zeros((k, ir.nv, n), dtype=dt), np.zeros((k, ir.nu, n), dtype=dt),
                    np.zeros((k, n), dtype=cb.state_dtype), np.zeros((kr, ir.nu, n), dtype=dt),
-                   np.zeros((kr, ir.nx, n), dtype=dt), np.zeros((kr, ir.nu, n), dtype=dt),
+                   np.zeros((kr, ir.nx + 2 * ir.ns, n), dtype=dt),
+                   np.zeros((kr, ir.nu, n), dtype=dt),
                    np.zeros((kr, n), dtype=np.uint32), np.zeros((kr, n), dtype=np.uint8),
-                   ir.nx)
+                   ir.nx + 2 * ir.ns)
 
     @property
     def steps(self) -> int:
@@ -85,9 +87,17 @@ class Records:
 
     def c_state(self, i: int) -> BatchState:
         """The C states after step ``i`` of the block, shaped like :class:`BatchState`."""
+        from .batch import c_rows
+
         sv = self.state[i]
-        return BatchState(sv["x"][:, :self.nx].T, sv["cmd"].T, sv["fault_count"],
-                          sv["status"])
+        return BatchState(c_rows(sv, self.nx - 2 * _shaped(sv)), sv["cmd"].T,
+                          sv["fault_count"], sv["status"])
+
+
+def _shaped(sv: Lanes) -> int:
+    """Shaped references in records of C states (0 without a shaper)."""
+    names = sv.dtype.names or ()
+    return int(sv.dtype["sy"].shape[0]) if "sy" in names else 0
 
 
 def block_steps(cb: CBatch, reference: bool, limit: int) -> int:
@@ -96,7 +106,7 @@ def block_steps(cb: CBatch, reference: bool, limit: int) -> int:
     isz = np.dtype(cb.dtype).itemsize
     per = (ir.nv + ir.nu) * isz + cb.state_dtype.itemsize
     if reference:
-        per += (ir.nx + 2 * ir.nu) * isz + 5
+        per += (ir.nx + 2 * ir.ns + 2 * ir.nu) * isz + 5
     return int(max(1, min(limit, BLOCK_STEPS, BLOCK_BYTES // max(1, per * cb.n))))
 
 
@@ -138,10 +148,13 @@ def replay(rb: RefBatch, rec: Records, k0: int, nb: int, check: _Checker,
         step's inputs ``v`` (nv, N) to change (a change of ``rb``'s state is not seen
         here: the reference's state before a step is the C's recorded one).
     """
+    from .batch import c_rows
+
     n, nx, nu = rb.n, rec.nx, rec.cmd.shape[1]
     nv = rec.v.shape[1]
     sv = rec.state[:nb]
-    cx = sv["x"][:, :, :nx]                      # (nb, N, nx) views of the C's records
+    # (nb, N, nx) views of the C's records (with a shaper, its rows appended: a copy)
+    cx = np.swapaxes(c_rows(sv, nx - 2 * _shaped(sv)), 1, 2)
     ccmd, cfc, cst = sv["cmd"], sv["fault_count"], sv["status"]
     per = max(1, REPLAY_LANES // max(1, n))
     interp = rb.interp

@@ -4,8 +4,8 @@ The plant is evaluated in the fixed order of :mod:`cdmgen.verify.plant`, so that
 runs of :mod:`cdmgen.verify.batch` reproduce these scalar runs lane by lane, bit for bit.
 
 Each scenario is run once per controller with identical inputs; at every step the command
-bits, the controller state bits (x, cmd, fault_count, status) and the plant state bits are
-recorded, and the two runs are compared as bit patterns.
+bits, the controller state bits (x, cmd, the shaper's, fault_count, status) and the plant
+state bits are recorded, and the two runs are compared as bit patterns.
 """
 
 from __future__ import annotations
@@ -75,11 +75,11 @@ class RefController:
         return self.ref.reset(self.state, hold, ref, meas)
 
     def snapshot(self) -> tuple[int, ...]:
-        """State bits: x, cmd, fault_count, status."""
+        """State bits: x, cmd, the shaper's sy and sd (if any), fault_count, status."""
         d = self.ir.dtype
         s = self.state
-        return (*(bits(float(v), d) for v in s.x), *(bits(float(v), d) for v in s.cmd),
-                s.fault_count, s.status)
+        return (*(bits(float(v), d) for v in (*s.x, *s.cmd, *s.sy, *s.sd)), s.fault_count,
+                s.status)
 
 
 class CController:
@@ -122,9 +122,11 @@ class CController:
         """State bits read from the C struct."""
         d = self.ir.dtype
         s = self.s
+        ns = self.ir.ns
         return (*(bits(s.x[i], d) for i in range(self.ir.nx)),
-                *(bits(s.cmd[j], d) for j in range(self.ir.nu)), int(s.fault_count),
-                int(s.status))
+                *(bits(s.cmd[j], d) for j in range(self.ir.nu)),
+                *(bits(s.sy[k], d) for k in range(ns)), *(bits(s.sd[k], d) for k in range(ns)),
+                int(s.fault_count), int(s.status))
 
 
 @dataclass

@@ -145,7 +145,7 @@ def linear_amplitude(res: BuildResult) -> BuildResult:
     """
     from .defaults import LINEAR_SHARE, linear_run
 
-    ir64 = float64_variant(res)
+    ir64 = float64_variant(res, shaper=False)  # the design's loop, without the shaper
     if not any(c.high is not None for c in ir64.commands) or not _saturates(res, ir64):
         return res
     ref, dist = nominal_inputs(res)
@@ -183,7 +183,7 @@ def check_oracle(res: BuildResult) -> OracleResult:
     scaled = ""
     if sub is not res:
         v = sub.config.verify
-        if _saturates(sub, float64_variant(sub)):
+        if _saturates(sub, float64_variant(sub, shaper=False)):
             return not_checked(cc.tracked, "the nominal run reaches the command limits even "
                                            "at a smaller amplitude")
         scaled = (f"at doublet {v.doublet.amplitude:.4g}, disturbance area "

@@ -129,7 +129,7 @@ def _unlimited64(res: BuildResult) -> ControllerIR:
     return replace(res.ir, dtype="float64", commands=tuple(
         replace(c, low=None, high=None, aw_gain=None) for c in res.ir.commands),
         anti_windup="none", selftest_inputs=(), selftest_outputs=(), selftest_states=(),
-        selftest_fresh=(), constants=(), _hash="")
+        selftest_fresh=(), selftest_shaper=(), shaper=None, constants=(), _hash="")
 
 
 def recovery_time(dev: Array, start: int, band: float, t: float) -> float:
