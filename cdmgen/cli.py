@@ -78,6 +78,8 @@ def cmd_build(args: argparse.Namespace) -> int:
         f"{chk.continuous_least_damping:.3f}){' with one-frame delay' if chk.delay else ''}\n"
         f"  DC gain {', '.join(f'{k} = {g:.6g}' for k, g in res.dc_gains())} (sampled "
         f"loop); IR sha256 {res.ir.sha256[:16]}...\n")
+    if res.shaper is not None:
+        sys.stdout.write("".join(f"  reference shaper: {line}\n" for line in res.shaper.lines))
     for w in res.warnings:
         sys.stdout.write(f"  warning: {w}\n")
     for n in res.controller.notes:
@@ -97,6 +99,8 @@ def _print_supervisor_build(sb: SupervisorBuild, out: Path) -> None:
                      f"measured {', '.join(res.ir.meas_names)}; sampled-data loop "
                      f"{'stable' if chk.stable else 'UNSTABLE'}, least damping "
                      f"{chk.least_damping:.3f}")
+        if res.shaper is not None:
+            lines += [f"    reference shaper: {line}" for line in res.shaper.lines]
     for t in ir.transitions:
         lines.append(f"  transition {ir.modes[t.src].name} -> {ir.modes[t.dst].name}: "
                      f"{t.text}, dwell {t.dwell}, priority {t.priority}")

@@ -313,10 +313,11 @@ def c_shaper_calls(ir: ControllerIR, y: str, d: str) -> list[str]:
     return out
 
 
-def c_shaper_start(ir: ControllerIR) -> list[str]:
+def c_shaper_start(ir: ControllerIR, ref: str = "ref") -> list[str]:
     """The statements that restart the shaper at rest at each (clamped) reference.
 
-    They write ``sy0[]`` and ``sd0[]`` (the start ``name_reset`` hands ``name_reset_at_``).
+    They read the references from the array ``ref`` and write ``sy0[]`` and ``sd0[]`` (the
+    start ``name_reset`` hands ``name_reset_at_``).
     """
     out: list[str] = []
     if ir.shaper is None:
@@ -324,7 +325,7 @@ def c_shaper_start(ir: ControllerIR) -> list[str]:
     zero = c_real(0.0, ir.dtype)
     for k, q in enumerate(ir.shaper.refs):
         i = q.index
-        out.append(f"sy0[{k}] = ref[{i}];  /* {c_comment(ir.ref_names[i])} */")
+        out.append(f"sy0[{k}] = {ref}[{i}];  /* {c_comment(ir.ref_names[i])} */")
         if q.magnitude is not None:
             m = c_const(q.magnitude, ir)
             out += [f"if (sy0[{k}] > {m}) {{", f"    sy0[{k}] = {m};",

@@ -6,7 +6,7 @@ Registered in the one environment of :mod:`cdmgen.codegen.render` beside
 
 from __future__ import annotations
 
-from .filters import c_const, c_input
+from .filters import c_const, c_input, c_shaper_start
 from .supervisor_ir import ModeIR, SupervisorIR, TransitionIR
 
 
@@ -82,6 +82,35 @@ def c_rate_clamp(sup: SupervisorIR) -> list[str]:
     return out
 
 
+def c_shaper_handover(m: ModeIR, sup: SupervisorIR) -> list[str]:
+    """Statements that set ``sy0[]``, ``sd0[]``: the start of mode ``m``'s reference shaper.
+
+    At rest at its references (``r[]``, the mode's inputs); then, entered from another mode
+    (``from``) that shapes the same signals, its shaped references and moves, the trims
+    undone and applied (:meth:`SupervisorIR.shaper_handover`).
+    """
+    dst = sup.modes.index(m)
+    out = c_shaper_start(m.controller, "r")
+    cases: list[str] = []
+    for src, ms in enumerate(sup.modes):
+        pairs = sup.shaper_handover(dst, src)
+        if not pairs:
+            continue
+        cases.append(f"case {c_mode_macro(ms, sup)}:  /* from mode {ms.name}: its shaped "
+                     "references */")
+        for k, kk, off_src, off_dst in pairs:
+            y = f"s->{ms.name}.sy[{kk}]"
+            if off_src != 0.0:
+                y = f"{y} + {c_const(off_src, sup)}"  # type: ignore[arg-type]
+            if off_dst != 0.0:
+                y = f"({y}) - {c_const(off_dst, sup)}"  # type: ignore[arg-type]
+            cases += [f"    sy0[{k}] = {y};", f"    sd0[{k}] = s->{ms.name}.sd[{kk}];"]
+        cases.append("    break;")
+    if cases:
+        out += ["switch (from) {", *cases, "default:  /* at rest */", "    break;", "}"]
+    return out
+
+
 def c_mode_macro(mode: ModeIR, sup: SupervisorIR) -> str:
     """The mode number's macro: ``NAME_MODE_<MODE>``."""
     return f"{sup.name.upper()}_MODE_{mode.name.upper()}"
@@ -95,4 +124,5 @@ def c_transition_comment(t: TransitionIR, sup: SupervisorIR) -> str:
 
 
 SUPERVISOR_FILTERS = {f.__name__: f for f in (c_guard, c_mode_inputs, c_mode_macro,
-                                              c_rate_clamp, c_transition_comment)}
+                                              c_rate_clamp, c_shaper_handover,
+                                              c_transition_comment)}

@@ -21,6 +21,11 @@ Step semantics (shared by the reference and the C):
 3. The active controller steps on its inputs (``v`` minus its condition's trim); its command
    is the supervisor's, its status bits are or-ed into the supervisor's. Inactive
    controllers idle: their state is untouched until a switch resets them.
+   Reference shaper (a mode's controller with one): a switch hands the outgoing mode's
+   shaped references over to the incoming one (:meth:`SupervisorIR.shaper_handover`),
+   absolute (each mode's trim undone and the other's applied), so the shaped reference
+   does not jump; a shaped reference the outgoing mode does not shape, the fall to the
+   safe mode and ``name_reset`` start it at rest at its reference.
 
 4. Rate limit (optional, ``rate_limit``): in its window (the step of a switch, the fall to
    the safe mode included, and the ``steps - 1`` steps after it; every step for
@@ -30,7 +35,8 @@ Step semantics (shared by the reference and the C):
    was moved, status bit 128 (rate limited) is set and the active controller is told the
    applied command: it is reset (``name_reset`` of the mode) to hold the applied commands
    with this step's inputs and stepped again on them (so its integrators hold what the
-   actuators got: no windup), the result clamped again; the applied command becomes the
+   actuators got: no windup; its reference shaper starting again from where it was before
+   the step, so it moves once per step), the result clamped again; the applied command becomes the
    controller's command in force. When that reset is refused, the controller keeps the
    state of its step and only its command in force is the applied one.
 
@@ -254,6 +260,41 @@ class SupervisorIR:
         """Indices of the transitions out of a mode, in the order they are tried."""
         out = [i for i, t in enumerate(self.transitions) if t.src == mode]
         return tuple(sorted(out, key=lambda i: (self.transitions[i].priority, i)))
+
+    def shaper_handover(self, dst: int, src: int | None
+                        ) -> tuple[tuple[int, int, float, float], ...]:
+        """What a switch from mode ``src`` hands over to mode ``dst``'s reference shaper.
+
+        Per shaped reference ``k`` of ``dst`` whose signal ``src`` shapes too (as its
+        shaped reference ``kk``): ``(k, kk, off_src, off_dst)``, the trims of that reference
+        in the two modes (0.0: none). The incoming shaper starts at ``y = (y_src + off_src)
+        - off_dst`` (each trim added or subtracted only when it is not 0) and ``d = d_src``;
+        its other shaped references start at rest at their references. Empty for ``src``
+        None, ``src == dst`` or a mode without a shaper.
+        """
+        if src is None or src == dst:
+            return ()
+        md, ms = self.modes[dst], self.modes[src]
+        if md.controller.shaper is None or ms.controller.shaper is None:
+            return ()
+        have = {ms.inputs[q.index]: (kk, ms.offsets[q.index])
+                for kk, q in enumerate(ms.controller.shaper.refs)}
+        out = []
+        for k, q in enumerate(md.controller.shaper.refs):
+            got = have.get(md.inputs[q.index])
+            if got is not None:
+                out.append((k, got[0], got[1], md.offsets[q.index]))
+        return tuple(out)
+
+    @property
+    def shaped_modes(self) -> tuple[int, ...]:
+        """Modes whose controller has a reference shaper."""
+        return tuple(i for i, m in enumerate(self.modes) if m.controller.shaper is not None)
+
+    @property
+    def ns_max(self) -> int:
+        """The most shaped references of any mode (0: no mode has a shaper)."""
+        return max((m.controller.ns for m in self.modes), default=0)
 
     @property
     def schedule(self) -> tuple[tuple[int, ...], ...]:

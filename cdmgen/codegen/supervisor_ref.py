@@ -130,15 +130,18 @@ class SupervisorReference:
         rl = self.ir.rate_limit
         return rl is not None and (rl.steps == 0 or s.rate > 0)
 
-    def _limit(self, s: SupState, m: int, cmd: list[Any], rr: list[Any], yy: list[Any]
-               ) -> tuple[list[Any], int]:
-        """Step semantics 4: the applied commands and the active controller's status bits."""
+    def _limit(self, s: SupState, m: int, cmd: list[Any], rr: list[Any], yy: list[Any],
+               shaper: tuple[list[Any], list[Any]] | None = None) -> tuple[list[Any], int]:
+        """Step semantics 4: the applied commands and the active controller's status bits.
+
+        ``shaper``: the active controller's shaper state before the step (None: none).
+        """
         ctl = s.modes[m].status
         a, bound = self.rate_clamp(s.cmd, cmd)
         if not bound:
             return cmd, ctl
         prev = list(s.cmd)
-        if self.refs[m].reset(s.modes[m], a, rr, yy) == 0:
+        if self.refs[m].reset_at(s.modes[m], a, rr, yy, shaper) == 0:
             again = self.refs[m].step(s.modes[m], rr, yy)
             ctl = s.modes[m].status
             a, _ = self.rate_clamp(prev, again)
@@ -150,9 +153,28 @@ class SupervisorReference:
         if rl is not None and rl.steps > 0:
             s.rate = rl.steps
 
-    def _enter(self, s: SupState, m: int, v: Sequence[Any]) -> int:
+    def handover(self, s: SupState, m: int, src: int | None, r: Sequence[Any]
+                 ) -> tuple[list[Any], list[Any]] | None:
+        """The shaper start of mode ``m`` entered from ``src`` (None: at rest, or no shaper)."""
+        pairs = self.ir.shaper_handover(m, src)
+        if not pairs or src is None:
+            return None
+        sy0, sd0 = self.refs[m].rest_start(r)
+        rr = self.real
+        with np.errstate(all="ignore"):
+            for k, kk, off_src, off_dst in pairs:
+                y = s.modes[src].sy[kk]
+                if off_src != 0.0:
+                    y = y + rr(off_src)
+                if off_dst != 0.0:
+                    y = y - rr(off_dst)
+                sy0[k] = y
+                sd0[k] = s.modes[src].sd[kk]
+        return sy0, sd0
+
+    def _enter(self, s: SupState, m: int, v: Sequence[Any], src: int | None = None) -> int:
         r, y = self.mode_inputs(m, v)
-        return self.refs[m].reset(s.modes[m], s.cmd, r, y)
+        return self.refs[m].reset_at(s.modes[m], s.cmd, r, y, self.handover(s, m, src, r))
 
     # ------------------------------------------------------------------ step
     def step(self, s: SupState, ref: Sequence[Any], meas: Sequence[Any]) -> list[Any]:
@@ -183,7 +205,7 @@ class SupervisorReference:
                     break
             if nxt >= 0:
                 dst = ir.transitions[nxt].dst
-                if self._enter(s, dst, v) == 0:
+                if self._enter(s, dst, v, s.mode) == 0:
                     s.mode = dst
                     s.count = [0] * ir.nt
                     status |= STATUS_SWITCHED
@@ -193,10 +215,11 @@ class SupervisorReference:
                     status |= STATUS_SWITCH_REFUSED
         m = s.mode
         rr, yy = self.mode_inputs(m, v)
+        before = (list(s.modes[m].sy), list(s.modes[m].sd)) if s.modes[m].sy else None
         cmd = self.refs[m].step(s.modes[m], rr, yy)
         ctl = s.modes[m].status
         if self.rate_active(s):
-            cmd, ctl = self._limit(s, m, cmd, rr, yy)
+            cmd, ctl = self._limit(s, m, cmd, rr, yy, before)
             if s.rate > 0:
                 s.rate -= 1
         s.cmd = list(cmd)

@@ -31,6 +31,7 @@ from .scenarios import (
     STUCK_RESOLUTION,
     build_scenarios,
     recovery_time,
+    saturation_recovery,
     scenario_key,
     tracked_output,
 )
@@ -213,7 +214,9 @@ def outcome(res: BuildResult, sc: Scenario, tr: Trace, scale: float) -> tuple[st
     Diverged: a plant output (every one is recorded; and the plant state where the run
     records it) is not finite, or a tracked output exceeds
     ``DIVERGENCE_FACTOR`` times the scenario's amplitude (the largest of its reference, the
-    doublet amplitude and the nominal linear run's tracked output, ``scale``). Held most:
+    doublet amplitude and the nominal linear run's tracked output, ``scale``), or (the
+    saturation scenario) the tracked output does not come back within 2 % of the step
+    after it ends (the vehicle is lost). Held most:
     the NaN policy held on more than ``HELD_SHARE`` of the steps. The random +
     extreme-input scenario is exempt (its hostile inputs are meant to be held and its
     plant to be thrown around); ``verify.expected`` declares others expected.
@@ -241,9 +244,13 @@ def outcome(res: BuildResult, sc: Scenario, tr: Trace, scale: float) -> tuple[st
         if peak > bound:
             found.append(("diverges", f"DIVERGED: tracked output reaches {peak:.3g} "
                                       f"(> {DIVERGENCE_FACTOR:g} x the amplitude)"))
+    key = scenario_key(sc.name)
+    if key == "saturation" and not found and tr.y.size and not math.isfinite(
+            saturation_recovery(res, sc, tr.y)):
+        found.append(("diverges", "LOST: the tracked output does not come back within 2 % "
+                                  "of the step before the run ends"))
     if tr.held_steps > HELD_SHARE * sc.steps:
         found.append(("holds", f"HELD {tr.held_steps} of {sc.steps} steps"))
-    key = scenario_key(sc.name)
     v = res.config.verify
     fail, ok = [], []
     for what, why in found:
@@ -312,6 +319,9 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
                 figs["reset_exact_possible"] = float(all(tr_c.reset_exact_possible))
             if sc.kind:
                 figs.update(fault_figures(res, sc, tr_c, traces, u_idx, y_idx, delay))
+            if scenario_key(sc.name) == "saturation" and tr_c.y.size:
+                figs["saturation_recovery_s"] = saturation_recovery(res, sc, tr_c.y)
+                figs["asks_travel"] = sc.asks
             failure, expected = outcome(res, sc, tr_c, scale)
             traces[sc.name] = tr_c
             results.append(ScenarioResult(sc.name, cmp.steps, cmp.bit_exact,
@@ -503,6 +513,10 @@ def format_report(vr: VerifyResult) -> str:
             if "recoverable_s" in f:
                 figs += (f"; recovers after at most {f['recoverable_s']:g} s stuck (without "
                          f"anti-windup {f['recoverable_no_aw_s']:g} s)")
+        if "asks_travel" in f:
+            figs += (f"; asks {f['asks_travel']:.3g} x the travel"
+                     + (" (shaped)" if s.note.endswith("shaper") else "")
+                     + f", back within 2 % {_secs(f['saturation_recovery_s'])} after")
         if "commands_finite" in f and not f["commands_finite"]:
             figs += "; NON-FINITE COMMAND"
         if s.failure:

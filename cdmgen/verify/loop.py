@@ -157,6 +157,9 @@ class Scenario:
         outcome against the nominal run.
     window : tuple of int
         First and one-past-last step of the fault.
+    asks : float
+        The saturation scenario: the peak command its reference asks for without the
+        reference shaper and the limits, over the travel to the nearest limit (0: none).
     """
 
     name: str
@@ -169,6 +172,7 @@ class Scenario:
     kind: str = ""
     window: tuple[int, int] = (0, 0)
     note: str = ""
+    asks: float = 0.0
 
     @property
     def steps(self) -> int:

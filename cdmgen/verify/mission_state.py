@@ -1,8 +1,8 @@
 """The supervisor's state as bits: the C struct (through cffi) and the reference's, compared.
 
 Integers (mode, status, counters, the rate limit's window when it has one, every mode's
-fault count and status) as they are; every float (the command in force, every mode's x and
-cmd) as its bit pattern, every NaN as one pattern (-1), as
+fault count and status) as they are; every float (the command in force, every mode's x,
+cmd and reference shaper state) as its bit pattern, every NaN as one pattern (-1), as
 :func:`cdmgen.verify.loop.bits` counts them.
 """
 
@@ -44,6 +44,9 @@ def c_snapshot(mod: CModule, s: Any, sb: SupervisorBuild) -> tuple[tuple[int, ..
         ms = getattr(s, m.name)
         parts.append(np.frombuffer(ffi.buffer(ms.x), dtype=f)[:m.controller.nx])
         parts.append(np.frombuffer(ffi.buffer(ms.cmd), dtype=f))
+        if m.controller.ns:
+            parts.append(np.frombuffer(ffi.buffer(ms.sy), dtype=f))
+            parts.append(np.frombuffer(ffi.buffer(ms.sd), dtype=f))
         ints += [int(ms.fault_count), int(ms.status)]
     return tuple(ints), _float_bits(np.concatenate(parts), dt)
 
@@ -54,7 +57,7 @@ def ref_snapshot(st: SupState, sb: SupervisorBuild) -> tuple[tuple[int, ...], An
     ints = [st.mode, st.status, *st.count, *([st.rate] if sb.ir.rate_window else [])]
     vals = [float(v) for v in st.cmd]
     for ms in st.modes:
-        vals += [float(v) for v in ms.x] + [float(v) for v in ms.cmd]
+        vals += [float(v) for v in (*ms.x, *ms.cmd, *ms.sy, *ms.sd)]
         ints += [ms.fault_count, ms.status]
     return tuple(ints), _float_bits(vals, dt)
 
@@ -62,8 +65,8 @@ def ref_snapshot(st: SupState, sb: SupervisorBuild) -> tuple[tuple[int, ...], An
 def _light_copy(st: SupState) -> SupState:
     """A copy of the state deep enough for a trial reset (lists copied, values shared)."""
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
-                    [State(list(m.x), list(m.cmd), m.fault_count, m.status)
-                     for m in st.modes], rate=st.rate)
+                    [State(list(m.x), list(m.cmd), m.fault_count, m.status, sy=list(m.sy),
+                           sd=list(m.sd)) for m in st.modes], rate=st.rate)
 
 
 def _describe(c: tuple[tuple[int, ...], Any], r: tuple[tuple[int, ...], Any],
@@ -76,6 +79,7 @@ def _describe(c: tuple[tuple[int, ...], Any], r: tuple[tuple[int, ...], Any],
         ints += [f"{m.name}.fault_count", f"{m.name}.status"]
         floats += [f"{m.name}.x[{i}]" for i in range(m.controller.nx)]
         floats += [f"{m.name}.cmd[{j}]" for j in range(sb.ir.nu)]
+        floats += [f"{m.name}.{w}[{k}]" for w in ("sy", "sd") for k in range(m.controller.ns)]
     diff = [ints[i] for i, (a, b) in enumerate(zip(c[0], r[0], strict=True)) if a != b]
     diff += [floats[i] for i in np.flatnonzero(c[1] != r[1])]
     return ", ".join(diff[:4]) + (" ..." if len(diff) > 4 else "")

@@ -141,31 +141,29 @@ def recovery_time(dev: Array, start: int, band: float, t: float) -> float:
     return math.inf if start + last >= dev.size else last * t
 
 
-def _saturation_scenario(res: BuildResult, amp: float) -> Scenario:
+def _saturation_scenario(res: BuildResult, amp: float, ask: float | None = None) -> Scenario:
     v = res.config.verify
     tt = times(res)
     sref = np.zeros((tt.size, res.ir.nr))
     on = (tt >= v.doublet.start) & (tt < v.doublet.start + 0.4 * v.duration)
     sref[on, 0] = amp
+    note = f"reference step {amp:.4g} held for {0.4 * v.duration:g} s"
+    if ask is not None:
+        note += (f": it asks for {ask:.3g} x the travel of the nearest limit (the peak command "
+                 "of the unlimited loop without the shaper)" + (
+                     ", shaped by the reference shaper" if res.ir.shaper is not None else ""))
     return Scenario("saturation (anti-windup)", res.design.plant.matrices(), sref,
-                    np.zeros((tt.size, len(res.design.plant.inputs))),
-                    note=f"reference step {amp:.4g} held for {0.4 * v.duration:g} s")
+                    np.zeros((tt.size, len(res.design.plant.inputs))), note=note,
+                    asks=ask or 0.0)
 
 
-def saturation_amplitude(res: BuildResult) -> float | None:
-    """A reference step that drives the commands into their limits and recovers, or None.
+def saturation_ask(res: BuildResult) -> float:
+    """Peak command per unit step of reference 0 over the nearest limit (unshaped, unlimited).
 
-    ``verify.saturation_step`` when given; else the largest of 3, 2, 1.5 and 1.2 times the
-    step that just reaches the nearest limit (from an unlimited float64 run) after which
-    the float64 loop with its limits comes back to the reference within 2 % of the step
-    (3 times when none does: the scenario then shows the loop lost).
+    What a reference step of amplitude A asks of the servos is ``A`` times this, in units
+    of the travel to the nearest limit (above 1: more than they can give).
     """
     limited = [c for c in res.ir.commands if c.high is not None]
-    if not limited:
-        return None
-    if res.config.verify.saturation_step is not None:
-        return res.config.verify.saturation_step
-    # the peak command per unit reference on a step, from an unlimited float64 run
     ir64 = _unlimited64(res)
     ref, _dist = nominal_inputs(res)
     step = np.zeros_like(ref)
@@ -176,22 +174,59 @@ def saturation_amplitude(res: BuildResult) -> float | None:
     tr = simulate(RefController(ir64), ir64, sc, u_idx, y_idx, res.ir.sample_time)
     peak = float(np.max(np.abs(tr.cmd_values))) or 1.0
     lim = min(min(abs(c.low or 0.0), abs(c.high or 0.0)) for c in limited)
+    return peak / lim
+
+
+def saturation_recovery(res: BuildResult, sc: Scenario, y: Array) -> float:
+    """Time [s] from the end of the saturation step until the tracked output is back.
+
+    Back: within 2 % of the step of the reference for good (inf: not before the run ends).
+    """
+    on = np.nonzero(np.any(sc.ref != 0, axis=1))[0]
+    if on.size == 0:
+        return 0.0
+    iy = res.design.plant.outputs.index(tracked_output(res))
+    amp = float(np.max(np.abs(sc.ref[:, 0])))
+    err = y[:, iy] - sc.ref[:, 0]
+    return recovery_time(err, int(on[-1]) + 1, 0.02 * amp, res.ir.sample_time)
+
+
+def saturation_amplitude(res: BuildResult, ask: float | None = None) -> float | None:
+    """A reference step that drives the commands into their limits and recovers, or None.
+
+    ``verify.saturation_step`` when given; else the largest of 3, 2, 1.5 and 1.2 times the
+    step that just reaches the nearest limit (from an unlimited float64 run without the
+    reference shaper: every factor asks for more than the servos can give) after which the
+    float64 loop with its limits (and its shaper) comes back to the reference within 2 %
+    of the step (3 times when none does: the scenario then shows the loop lost).
+    """
+    limited = [c for c in res.ir.commands if c.high is not None]
+    if not limited:
+        return None
+    if res.config.verify.saturation_step is not None:
+        return res.config.verify.saturation_step
+    # the peak command per unit reference on a step, from an unlimited float64 run without
+    # the reference shaper (what the reference asks of the servos)
+    lim_over_peak = 1.0 / (saturation_ask(res) if ask is None else ask)
+    u_idx, y_idx = plant_indices(res.design, res.controller)
     irl = _float64_limited(res)
     iy = res.design.plant.outputs.index(tracked_output(res))
     on = np.nonzero(np.any(_saturation_scenario(res, 1.0).ref != 0, axis=1))[0]
     if on.size == 0:  # the run ends before the step: nothing to choose
-        return SATURATION_FACTORS[0] * lim / peak
+        return SATURATION_FACTORS[0] * lim_over_peak
     k_off = int(on[-1]) + 1
     for factor in SATURATION_FACTORS:
-        amp = factor * lim / peak
+        amp = factor * lim_over_peak
         trial = _saturation_scenario(res, amp)
         tr = simulate(RefController(irl), irl, trial, u_idx, y_idx, res.ir.sample_time,
                       res.config.discretization.computation_delay)
         err = tr.y[:, iy] - trial.ref[:, 0]
-        if tr.saturated_steps and math.isfinite(
+        # with a reference shaper the commands may stay inside their limits: the step asks
+        # for more than they give all the same (factor > 1), and the shaper is what is tried
+        if (tr.saturated_steps or res.ir.shaper is not None) and math.isfinite(
                 recovery_time(err, k_off, 0.02 * abs(amp), res.ir.sample_time)):
             return amp
-    return SATURATION_FACTORS[0] * lim / peak
+    return SATURATION_FACTORS[0] * lim_over_peak
 
 
 def scenario_key(name: str) -> str:
@@ -223,11 +258,13 @@ def build_scenarios(res: BuildResult) -> tuple[list[Scenario], list[str]]:
     corners, notes = perturbed_plants(res)
     for label, pl in corners:
         out.append(Scenario(f"perturbed {label}", pl, ref, dist, note="doublet + impulse"))
-    amp = saturation_amplitude(res)
-    if amp is None:
+    limited = any(c.high is not None for c in res.ir.commands)
+    ask = saturation_ask(res) if limited else None
+    amp = saturation_amplitude(res, ask)
+    if amp is None or ask is None:
         notes.append("no limits configured: the saturation scenario is skipped")
     else:
-        out.append(_saturation_scenario(res, amp))
+        out.append(_saturation_scenario(res, amp, amp * ask))
     k_reset = round((v.doublet.start + 1.5 * v.doublet.width) / t)
     if k_reset < tt.size:
         out.append(Scenario("reset mid-run (bumpless)", plant, ref, dist,
