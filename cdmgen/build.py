@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from fractions import Fraction
 from typing import Any
 
@@ -18,95 +18,13 @@ from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
 from .codegen.realize import ContinuousController, controller_from_design
 from .codegen.render import render
+from .codegen.result import BuildResult, float64_variant, plant_indices, tracked_dc_gains
 from .codegen.shaper import ShaperSizing, loop_terms, size_shaper, step_responses
+from .codegen.sizing import sized_to
 from .config.core import Config
 from .design import Design, design, instability_cause
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
-
-
-@dataclass(frozen=True)
-class BuildResult:
-    """Everything a build produced.
-
-    Attributes
-    ----------
-    config : Config
-        The configuration.
-    design : Design
-        The checked design.
-    controller : ContinuousController
-        The implementable continuous controller.
-    discrete : DiscreteController
-        Its discrete modal realization (float64, before rounding).
-    check : SampledDataCheck
-        The sampled-data loop.
-    ir : ControllerIR
-        The IR.
-    files : dict
-        Generated file name to text, ``manifest.json`` included.
-    warnings : tuple of str
-        Findings that did not stop the build.
-    shaper : ShaperSizing or None
-        The reference shaper's limits and why (None: no shaper configured).
-    """
-
-    config: Config
-    design: Design
-    controller: ContinuousController
-    discrete: DiscreteController
-    check: SampledDataCheck
-    ir: ControllerIR
-    files: dict[str, str]
-    warnings: tuple[str, ...]
-    shaper: ShaperSizing | None = None
-
-    def dc_gains(self) -> list[tuple[str, float]]:
-        """Steady-state gain of each tracked output per unit of its reference.
-
-        Computed on the whole sampled-data loop (every loop closed, the controller as the
-        target rounds it), so with several loops each figure includes the others.
-
-        Returns
-        -------
-        list of (str, float)
-            ``("u/u_ref", gain)`` per reference, in reference order [dimensionless].
-        """
-        return tracked_dc_gains(self.design, self.controller,
-                                rounded(self.discrete, self.ir.dtype))
-
-    @property
-    def manifest(self) -> dict[str, Any]:
-        """The parsed ``manifest.json``."""
-        out: dict[str, Any] = json.loads(self.files["manifest.json"])
-        return out
-
-
-def plant_indices(d: Design, cc: ContinuousController) -> tuple[list[int], list[int]]:
-    """Plant input indices of the commands and plant output indices of the measurements."""
-    pl = d.plant
-    return ([pl.inputs.index(c.command) for c in cc.commands],
-            [pl.outputs.index(m) for m in cc.meas])
-
-
-def tracked_dc_gains(d: Design, cc: ContinuousController, dc: DiscreteController
-                     ) -> list[tuple[str, float]]:
-    """Steady-state gain of each tracked output per unit of its reference, all loops closed.
-
-    Returns
-    -------
-    list of (str, float)
-        ``("u/u_ref", gain)`` per reference, in reference order [dimensionless].
-    """
-    from .codegen.discretize import dc_gains
-
-    u_idx, y_idx = plant_indices(d, cc)
-    g = dc_gains(d.plant.matrices(), u_idx, y_idx, dc, len(cc.ref))
-    out = []
-    for j, r in enumerate(cc.ref):
-        y = r.removesuffix("_ref")
-        out.append((f"{y}/{r}", float(g[cc.meas.index(y), j])))
-    return out
 
 
 def _dc_text(d: Design, cc: ContinuousController, dc: DiscreteController) -> str:
@@ -277,8 +195,6 @@ def build(cfg: Config) -> BuildResult:
     res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), sizing)
     # the verify section sized to this design where the config leaves it open (the C does
     # not depend on it; verify, wcet and report read the sized values)
-    from .verify.defaults import sized_to
-
     return replace(res, config=replace(cfg, verify=sized_to(res)))
 
 
@@ -297,23 +213,6 @@ def shaper_sizing(cfg: Config, d: Design, cc: ContinuousController, dc: Discrete
                               len(cc.ref), cfg.discretization.computation_delay)
         terms = loop_terms(resp, dc.sample_time)
     return size_shaper(spec, cc.ref, cmd_names, limits, terms)
-
-
-def float64_variant(res: BuildResult, shaper: bool = True) -> ControllerIR:
-    """The same controller lowered in float64 (for the python-control oracle and the probes).
-
-    Parameters
-    ----------
-    res : BuildResult
-        The build.
-    shaper : bool
-        Keep its reference shaper (False: the controller without it, as designed).
-    """
-    cfg = res.config
-    cfg64 = replace(cfg, codegen=replace(cfg.codegen, dtype="float64"))
-    sh = res.shaper.ir("float64", res.ir.sample_time) if shaper and res.shaper else None
-    return lower(cfg64, res.discrete, res.ir.ref_names, res.ir.meas_names, res.ir.cmd_names,
-                 res.controller.loop.tau, shaper=sh)
 
 
 __all__ = ["BuildResult", "DesignError", "build", "check_sampling", "float64_variant",

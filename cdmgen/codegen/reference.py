@@ -37,6 +37,13 @@ class State:
     sy: list[Any] = field(default_factory=list)
     sd: list[Any] = field(default_factory=list)
 
+    def copy(self, fault_count: int | None = None, status: int | None = None) -> State:
+        """A copy (lists copied, values shared); optionally with other counters."""
+        return State(list(self.x), list(self.cmd),
+                     self.fault_count if fault_count is None else fault_count,
+                     self.status if status is None else status, sy=list(self.sy),
+                     sd=list(self.sd))
+
 
 def exact_reset_exists(part: float, h: float, dtype: str, span: int = 64) -> bool:
     """True when some value x near ``h - part`` gives ``part + x == h`` in the target type.

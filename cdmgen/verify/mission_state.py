@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupState
 from .compile import CModule
 
@@ -65,8 +64,7 @@ def ref_snapshot(st: SupState, sb: SupervisorBuild) -> tuple[tuple[int, ...], An
 def _light_copy(st: SupState) -> SupState:
     """A copy of the state deep enough for a trial reset (lists copied, values shared)."""
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
-                    [State(list(m.x), list(m.cmd), m.fault_count, m.status, sy=list(m.sy),
-                           sd=list(m.sd)) for m in st.modes], rate=st.rate)
+                    [m.copy() for m in st.modes], rate=st.rate)
 
 
 def _describe(c: tuple[tuple[int, ...], Any], r: tuple[tuple[int, ...], Any],

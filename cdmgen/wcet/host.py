@@ -80,7 +80,8 @@ def _state_record(ir: ControllerIR, st: State) -> bytes:
     nxa = max(ir.nx, 1)
     xs = [float(a) for a in st.x] + [0.0] * (nxa - ir.nx)
     return b"S" + _reals(ir, xs) + _reals(ir, [float(a) for a in st.cmd]) + \
-        struct.pack("<IB", st.fault_count, st.status)
+        struct.pack("<IB", st.fault_count, st.status) + \
+        _reals(ir, [float(a) for a in (*st.sy, *st.sd)])
 
 
 def encode(ir: ControllerIR, runs: list[Run]) -> tuple[bytes, list[tuple[Any, ...]], bytes,
@@ -107,7 +108,9 @@ def encode(ir: ControllerIR, runs: list[Run]) -> tuple[bytes, list[tuple[Any, ..
         else:
             s = rn.start
             rc.state = State(x=[r(a) for a in s.x], cmd=[r(a) for a in s.cmd],
-                             fault_count=s.fault_count, status=s.status)
+                             fault_count=s.fault_count, status=s.status,
+                             sy=[r(a) for a in s.sy] or [r(0.0)] * ir.ns,
+                             sd=[r(a) for a in s.sd] or [r(0.0)] * ir.ns)
             out += _state_record(ir, rc.state)
         last = [float(a) for a in rc.state.cmd]
         for k, v in enumerate(rn.inputs):
@@ -198,7 +201,8 @@ def measure_host(res: BuildResult, work: Path, random_vectors: int = 3000,
              "-c", str(src), "-o", f"_extra{i}.o"], f"compiling {src.name}", cwd=work)
         extra_objs.append(f"_extra{i}.o")
     run([*cc, "-O2", "-std=gnu99", "-no-pie", f"-DCDMGEN_NAME={name}",
-         f'-DCDMGEN_HEADER="{name}.h"', f"-DCDMGEN_NR={ir.nr}", f"-DCDMGEN_NY={ir.ny}", *alt,
+         f'-DCDMGEN_HEADER="{name}.h"', f"-DCDMGEN_NR={ir.nr}", f"-DCDMGEN_NY={ir.ny}",
+         *([f"-DCDMGEN_NS={ir.ns}"] if ir.ns else []), *alt,
          "-I.", str(c_runtime_dir() / "host_driver.c"), f"{name}.o", *extra_objs, "-o",
          exe.name], "building the host driver", cwd=work)
     runs, summary = inputs if inputs is not None else all_runs(res, random_vectors, seed)
@@ -282,7 +286,7 @@ def _compare(ir: ControllerIR, runs: list[Run], data: bytes) -> tuple[list[str],
     rs = 4 if ir.dtype == "float32" else 8
     fmt = "f" if rs == 4 else "d"
     nxa = max(ir.nx, 1)
-    step_len = rs * ir.nu + rs * (nxa + ir.nu) + 5
+    step_len = rs * ir.nu + rs * (nxa + ir.nu) + 5 + 2 * rs * ir.ns
     pos = 0
     bad: list[str] = []
     steps = 0
@@ -293,12 +297,14 @@ def _compare(ir: ControllerIR, runs: list[Run], data: bytes) -> tuple[list[str],
                 codes.append(struct.unpack_from("<i", data, pos)[0])
                 pos += 4
             vals = struct.unpack_from(f"<{ir.nu + nxa + ir.nu}{fmt}", data, pos)
-            fc, st = struct.unpack_from("<IB", data, pos + step_len - 5)
+            tail = pos + rs * (2 * ir.nu + nxa)
+            fc, st = struct.unpack_from("<IB", data, tail)
+            shp = struct.unpack_from(f"<{2 * ir.ns}{fmt}", data, tail + 5)
             pos += step_len
             steps += 1
             cmd = tuple(bits(a, ir.dtype) for a in vals[:ir.nu])
             snap = (*(bits(a, ir.dtype) for a in vals[ir.nu:ir.nu + ir.nx]),
-                    *(bits(a, ir.dtype) for a in vals[ir.nu + nxa:]), fc, st)
+                    *(bits(a, ir.dtype) for a in (*vals[ir.nu + nxa:], *shp)), fc, st)
             if (cmd != rn.cmd_bits[k] or snap != rn.state_bits[k]) and len(bad) < 10:
                 bad.append(f"{rn.kind} '{rn.name}' step {k}: host {cmd}/{snap}, reference "
                            f"{rn.cmd_bits[k]}/{rn.state_bits[k]}")

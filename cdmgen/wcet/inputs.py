@@ -43,6 +43,8 @@ class Start:
     cmd: tuple[float, ...]
     fault_count: int = 0
     status: int = 0
+    sy: tuple[float, ...] = ()   # the reference shaper's state (empty: zeros)
+    sd: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -99,7 +101,9 @@ def replay(ir: ControllerIR, name: str, kind: str, inputs: list[tuple[float, ...
     r = rc.ref.real
     if start is not None:
         rc.state = State(x=[r(v) for v in start.x], cmd=[r(v) for v in start.cmd],
-                         fault_count=start.fault_count, status=start.status)
+                         fault_count=start.fault_count, status=start.status,
+                         sy=[r(v) for v in start.sy] or [r(0.0)] * ir.ns,
+                         sd=[r(v) for v in start.sd] or [r(0.0)] * ir.ns)
     last = [float(v) for v in rc.state.cmd]
     cmds, states, codes = [], [], []
     for k, v in enumerate(inputs):
