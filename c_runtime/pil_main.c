@@ -18,7 +18,8 @@
  *           op 'I' name_init, 'S' name_step, 'R' name_reset(hold, ref, meas), 'Q' exit 0
  *   reply   board -> host, one per request but 'Q': int32 code (name_reset's result, else
  *           0), uint32 seq (echoed), uint32 fault_count, uint32 status, real_t cmd[NU]
- *           (the step's output), x[NX], state cmd[NU] (the state after the request)
+ *           (the step's output), x[NX], state cmd[NU] (the state after the request), and
+ *           with a reference shaper (-DCDMGEN_NS=<NAME>_NS) its sy[NS], sd[NS]
  *
  * Transports: Arm semihosting (default): SYS_OPEN of the FIFOs "pil.req" (read) and
  * "pil.rsp" (write) in QEMU's working directory, SYS_READ and SYS_WRITE on them, all in
@@ -96,6 +97,10 @@ typedef struct {
     real_t cmd[PIL_NU];
     real_t x[PIL_NX];
     real_t scmd[PIL_NU];
+#ifdef CDMGEN_NS
+    real_t sy[CDMGEN_NS];
+    real_t sd[CDMGEN_NS];
+#endif
 } pil_reply_t;
 #endif
 
@@ -140,6 +145,12 @@ static int pil_serve(void)
     for (i = 0u; i < PIL_NU; ++i) {
         pil_rp.scmd[i] = pil_state.cmd[i];
     }
+#ifdef CDMGEN_NS
+    for (i = 0u; i < (uint32_t)CDMGEN_NS; ++i) {
+        pil_rp.sy[i] = pil_state.sy[i];
+        pil_rp.sd[i] = pil_state.sd[i];
+    }
+#endif
     pil_rp.fault_count = (uint32_t)pil_state.fault_count;
 #endif
     pil_rp.status = (uint32_t)pil_state.status;

@@ -72,6 +72,10 @@ codegen:
   limits: {d_lon: [-1.0, 1.0], d_col: [-1.0, 1.0], d_lat: [-1.0, 1.0], d_ped: [-1.0, 1.0]}
   anti_windup: clamp
   nan_policy: hold
+  # the generated reference shaper: every reference limited in magnitude, rate and
+  # acceleration, sized from these (illustrative) limits and the sampled-data loop so that
+  # the linear loop's commands stay within 80 % of their travel (docs/guide/shaper.md)
+  reference_shaper: auto
 verify:
   # the R-50 examples' scenario sizes, kept explicit (as r50_hover_lat.yaml)
   duration: 60
@@ -79,10 +83,10 @@ verify:
   disturbance: {time: 35, area: 0.05, width: 0.1}
   faults: {dropout_at: 25, dropout_length: 0.5, stuck_at: 4, stuck_length: 20}
   # the hovering R-50 is open-loop unstable: 20 s of full travel stuck is not recoverable
-  # (verify prints the longest stuck time that is). And a reference step that holds a cyclic
-  # at its limit for 24 s loses the coupled vehicle too: no amplitude of verify's search
-  # saturates and recovers (a limitation of the four-axis loop, README "What limits it")
-  expected: {stuck: diverges, saturation: diverges}
+  # (verify prints the longest stuck time that is). The saturation scenario's reference
+  # step asks for 3 times the cyclic's travel; the reference shaper keeps the vehicle
+  # (without it the coupled vehicle is lost)
+  expected: {stuck: diverges}
   # simulated bit for bit on the corners of the three derivatives the worst corner moves most
   perturbations: {Mu: 0.3, Lv: 0.3, Yv: 0.3}
   # and the acceptance grid of issue 10, +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr (64 corners),

@@ -124,12 +124,16 @@ codegen:
   limits: {d_lon: [-1.0, 1.0], d_col: [-1.0, 1.0], d_lat: [-1.0, 1.0], d_ped: [-1.0, 1.0]}
   anti_windup: clamp
   nan_policy: hold
+  # the generated reference shaper: every reference limited in magnitude, rate and
+  # acceleration, sized from these (illustrative) limits and the sampled-data loop so that
+  # the linear loop's commands stay within 80 % of their travel (docs/guide/shaper.md)
+  reference_shaper: auto
 verify:
   # the per-mode scenarios: as r50_hover_full.yaml
   duration: 60
   doublet: {start: 2, width: 10, amplitude: 1}
   disturbance: {time: 35, area: 0.05, width: 0.1}
   faults: {dropout_at: 25, dropout_length: 0.5, stuck_at: 4, stuck_length: 20}
-  expected: {stuck: diverges, saturation: diverges}
+  expected: {stuck: diverges}
   perturbations: {Mu: 0.3, Lv: 0.3, Yv: 0.3}
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}

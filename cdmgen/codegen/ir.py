@@ -150,10 +150,10 @@ class ShaperIR:
     2. ``e = t - y``;
     3. capture: when ``e <= A`` and ``e >= -A`` and ``e - d <= A`` and ``e - d >= -A``
        (``A`` the move's largest change), the move is ``dn = e``;
-    4. else, towards the target (``E = |e|``, ``D = d`` or ``-d`` when ``e < 0``), the
-       first candidate ``c`` of ``min(D + A, R)``, ``min(D, R)``, ``D - A`` that is
-       ``c <= 0`` or ``c * (c + A) <= 2A * E`` (it can still stop before the target at
-       ``A`` per step); ``dn = c`` (``-c`` when ``e < 0``);
+    4. else, towards the target (``E = |e|``, ``D = d`` or ``-d`` when ``e < 0``):
+       ``c = min(D + A, R)`` when ``!(c > 0)`` or ``c * (c + A) <= 2A * E`` (it can still
+       stop before the target at ``A`` per step), else ``c = min(D, R)`` when
+       ``c * (c + A) <= 2A * E``, else ``c = D - A``; ``dn = c`` (``-c`` when ``e < 0``);
     5. ``rs = t - (e - dn)``; the state becomes ``y = rs``, ``d = dn``.
 
     So ``|rs_k - rs_(k-1)| <= R`` and ``|d_k - d_(k-1)| <= A`` (to rounding), the target is

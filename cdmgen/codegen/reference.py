@@ -130,10 +130,8 @@ class Reference:
 
     # ------------------------------------------------------------------ shaper
     @staticmethod
-    def _stops(c: Any, a: Any, a2: Any, dist: Any) -> bool:
-        """Whether a move ``c`` towards a target ``dist`` away can still stop before it."""
-        if c <= 0:
-            return True
+    def _reach(c: Any, a: Any, a2: Any, dist: Any) -> bool:
+        """Whether a move ``c`` (> -a) towards a target ``dist`` away can still stop before it."""
         q = c + a
         return bool(c * q <= a2 * dist)
 
@@ -151,11 +149,11 @@ class Reference:
                 c = v + a
                 if c > rate:
                     c = rate
-                if not self._stops(c, a, a2, dist):
+                if c > 0 and not self._reach(c, a, a2, dist):
                     c = v
                     if c > rate:
                         c = rate
-                    if not self._stops(c, a, a2, dist):
+                    if not self._reach(c, a, a2, dist):
                         c = v - a
                 m = -c if neg else c
             return t - (e - m), m

@@ -153,9 +153,9 @@ class BatchReference:
                 vel = np.where(neg, -d, d)
                 c1 = vel + a
                 c1 = np.where(c1 > rate, rate, c1)
-                ok1 = (c1 <= 0) | (c1 * (c1 + a) <= a2 * dist)
+                ok1 = ~(c1 > 0) | (c1 * (c1 + a) <= a2 * dist)
                 c2 = np.where(vel > rate, rate, vel)
-                ok2 = (c2 <= 0) | (c2 * (c2 + a) <= a2 * dist)
+                ok2 = c2 * (c2 + a) <= a2 * dist
                 c = np.where(ok1, c1, np.where(ok2, c2, vel - a))
                 m = np.where(cap, e, np.where(neg, -c, c))
                 out[i] = t - (e - m)

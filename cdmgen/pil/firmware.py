@@ -51,6 +51,8 @@ def build_firmware(res: BuildResult, board: Board, transport: str, work: Path,
     rt = c_runtime_dir()
     m = c_macro(res.ir.name)
     flags = [f"-DCDMGEN_NR={m}_NR", f"-DCDMGEN_NY={m}_NY", f"-DCDMGEN_IR_HASH={m}_IR_HASH"]
+    if res.ir.ns:
+        flags.append(f"-DCDMGEN_NS={m}_NS")  # the reply carries the shaper's state too
     sources = [rt / PIL_MAIN]
     if transport == "uart":
         flags += ["-DCDMGEN_PIL_UART=1", f"-DCDMGEN_UART_IRQ={board.uart_irq}"]

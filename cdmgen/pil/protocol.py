@@ -116,7 +116,7 @@ class Frames:
         self.request = struct.Struct(f"<II{nu}{f}{max(ir.nr, 1)}{f}{max(ir.ny, 1)}{f}")
         self.reply_head = struct.Struct("<iIII")
         self.reply_values = struct.Struct(f"<{nu}{f}")
-        self.reply_bits = struct.Struct(f"<{nu + nxa + nu}{i}")
+        self.reply_bits = struct.Struct(f"<{nu + nxa + nu + 2 * ir.ns}{i}")
         self.reply_size = self.reply_head.size + self.reply_bits.size
 
     def pack(self, op: str, seq: int, hold: Sequence[float], ref: Sequence[float],
@@ -176,6 +176,7 @@ class BoardController:
         nu = self.ir.nu
         self._snap = (*(_nan_bits(w, d) for w in words[nu:nu + self.ir.nx]),
                       *(_nan_bits(w, d) for w in words[nu + fr.nxa:]), fault_count, status)
+        # (words after x: the state's cmd[], then the shaper's sy[], sd[], as the snapshot)
         cmd = list(fr.reply_values.unpack_from(raw, fr.reply_head.size))
         return code, cmd
 

@@ -159,8 +159,94 @@ def branch_runs(ir: ControllerIR) -> list[Run]:
         vecs.append((f"state x{i} = max: overflow", Start(tuple(x), zero_c), [0.0] * nv))
     for j, c in enumerate(ir.commands):
         vecs += _limit_vectors(ir, j, c.name)
+    vecs += shaper_vectors(ir)
     return [replay(ir, label, "branch", [tuple(_t(ir, a) for a in v)], st)
             for label, st, v in vecs]
+
+
+def shaper_path(ref: Reference, k: int, r: Any, y: Any, d: Any) -> tuple[str, ...]:
+    """The branch outcomes of shaped reference ``k``'s step (as the C takes them).
+
+    The magnitude clamp, the four tests of the capture (the first that fails), the side of
+    the target, and for each candidate move tried: clamped to the rate or not, and which of
+    the stopping test's outcomes (``c <= 0``, can stop, cannot) decided it.
+    """
+    _i, mag, rate, a, a2 = ref._shp[k]
+    out: list[str] = []
+    with np.errstate(all="ignore"):
+        t = r
+        if mag is not None:
+            out.append("above" if t > mag else "below" if t < -mag else "within")
+        t = ref.target(k, r)
+        e = t - y
+        de = e - d
+        tests = (e <= a, e >= -a, de <= a, de >= -a)
+        fail = next((n for n, ok in enumerate(tests) if not ok), -1)
+        out.append(f"capture fails at test {fail}" if fail >= 0 else "capture")
+        if fail < 0:
+            return tuple(out)
+        neg = bool(e < 0)
+        out.append("below" if neg else "above or at")
+        dist, v = (-e, -d) if neg else (e, d)
+        for name, c in (("faster", v + a), ("as fast", v)):
+            clamped = bool(c > rate)
+            c = rate if clamped else c
+            stop = "c <= 0" if name == "faster" and not c > 0 else (
+                "can stop" if c * (c + a) <= a2 * dist else "cannot stop")
+            out.append(f"{name}{' (rate limit)' if clamped else ''}: {stop}")
+            if stop != "cannot stop":
+                break
+        else:
+            out.append("braking")
+    return tuple(out)
+
+
+def shaper_vectors(ir: ControllerIR) -> list[tuple[str, Start, list[float]]]:
+    """Single steps from shaper states that take every branch outcome of the shaper.
+
+    For each shaped reference, a grid of last moves ``d`` and distances to the target (both
+    signs, beyond the magnitude limit, within a capture, at the rate limit, braking) is
+    classified by :func:`shaper_path`; the first state of every distinct path (after the
+    magnitude clamp) and of every outcome of the clamp is kept.
+    """
+    if ir.shaper is None:
+        return []
+    ref = Reference(ir)
+    r = ref.real
+    big = float(np.finfo(np.float32 if ir.dtype == "float32" else np.float64).max)
+    out: list[tuple[str, Start, list[float]]] = []
+    for k, q in enumerate(ir.shaper.refs):
+        rate, a = q.rate_step, q.accel_step
+        ds = [0.0, a / 2, a, 3 * a, rate / 2, rate - a / 2, rate, rate + a / 2, 2 * rate]
+        ds += [-x for x in ds[1:]]
+        es = [0.0, a / 4, a, 1.5 * a, 3 * a, rate, 10 * rate]
+        es += [x * rate * rate / a for x in (0.3, 0.5, 0.55, 0.6, 1.0, 2.0)] + [1e3 * rate]
+        es += [-x for x in es[1:]]
+        mags = [None] if q.magnitude is None else [q.magnitude]
+        seen: set[tuple[str, ...]] = set()   # paths after the clamp, and clamp outcomes
+        for tgt in [0.0, *(s * 4.0 * m for m in mags if m is not None for s in (1.0, -1.0))]:
+            for e in es:
+                for d in ds:
+                    with np.errstate(all="ignore"):
+                        t = ref.target(k, r(tgt))
+                        y = r(t - r(e))
+                        dd = r(d)
+                    if not (ref.finite(y) and abs(float(y)) < big):
+                        continue
+                    key = shaper_path(ref, k, r(tgt), y, dd)
+                    parts = {key[1:], key[:1]} if q.magnitude is not None else {key}
+                    if parts <= seen:
+                        continue
+                    seen |= parts
+                    sy = [0.0] * ir.ns
+                    sd = [0.0] * ir.ns
+                    sy[k], sd[k] = float(y), float(dd)
+                    v = [0.0] * ir.nv
+                    v[q.index] = tgt
+                    out.append((f"shaper {ir.ref_names[q.index]}: " + "; ".join(key),
+                                Start((0.0,) * ir.nx, (0.0,) * ir.nu, 0, 0, tuple(sy),
+                                      tuple(sd)), v))
+    return out
 
 
 def _limit_vectors(ir: ControllerIR, j: int, name: str) -> list[tuple[str, Start, list[float]]]:
@@ -324,4 +410,4 @@ def random_runs(ir: ControllerIR, count: int, seed: int) -> list[Run]:
 
 
 __all__ = ["Run", "Start", "branch_runs", "random_runs", "replay", "scenario_runs",
-           "search_runs"]
+           "search_runs", "shaper_path", "shaper_vectors"]
