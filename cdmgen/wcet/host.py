@@ -32,7 +32,7 @@ from ..resources import c_runtime_dir
 from ..verify.compile import STRICT_FLAGS, compiler
 from ..verify.loop import RefController, bits
 from .cross import object_sizes, read_stack_info, run, tool
-from .inputs import Run, _kind
+from .inputs import Run, _kind, start_state
 from .m4 import all_runs, status_text
 from .result import WcetResult
 
@@ -102,15 +102,11 @@ def encode(ir: ControllerIR, runs: list[Run]) -> tuple[bytes, list[tuple[Any, ..
     count: dict[int, int] = {}
     for rn in runs:
         rc = RefController(ir)
-        r = rc.ref.real
         if rn.start is None:
             out += b"I"
         else:
             s = rn.start
-            rc.state = State(x=[r(a) for a in s.x], cmd=[r(a) for a in s.cmd],
-                             fault_count=s.fault_count, status=s.status,
-                             sy=[r(a) for a in s.sy] or [r(0.0)] * ir.ns,
-                             sd=[r(a) for a in s.sd] or [r(0.0)] * ir.ns)
+            rc.state = start_state(rc.ref, s)
             out += _state_record(ir, rc.state)
         last = [float(a) for a in rc.state.cmd]
         for k, v in enumerate(rn.inputs):

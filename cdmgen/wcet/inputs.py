@@ -80,6 +80,16 @@ class Run:
     reset_codes: tuple[int, ...] = field(default=())
 
 
+def start_state(ref: Reference, start: Start) -> State:
+    """The reference's state for a :class:`Start` (the shaper's state zero when not given)."""
+    r = ref.real
+    ns = ref.ir.ns
+    return State(x=[r(v) for v in start.x], cmd=[r(v) for v in start.cmd],
+                 fault_count=start.fault_count, status=start.status,
+                 sy=[r(v) for v in start.sy] or [r(0.0)] * ns,
+                 sd=[r(v) for v in start.sd] or [r(0.0)] * ns)
+
+
 def scenario_runs(res: BuildResult) -> list[Run]:
     """The verify scenarios' controller input sequences (closed loop, reference)."""
     ir = res.ir
@@ -98,12 +108,8 @@ def replay(ir: ControllerIR, name: str, kind: str, inputs: list[tuple[float, ...
            start: Start | None = None, resets: frozenset[int] = frozenset()) -> Run:
     """A run whose expected bits come from the reference, open loop."""
     rc = RefController(ir)
-    r = rc.ref.real
     if start is not None:
-        rc.state = State(x=[r(v) for v in start.x], cmd=[r(v) for v in start.cmd],
-                         fault_count=start.fault_count, status=start.status,
-                         sy=[r(v) for v in start.sy] or [r(0.0)] * ir.ns,
-                         sd=[r(v) for v in start.sd] or [r(0.0)] * ir.ns)
+        rc.state = start_state(rc.ref, start)
     last = [float(v) for v in rc.state.cmd]
     cmds, states, codes = [], [], []
     for k, v in enumerate(inputs):
@@ -410,4 +416,4 @@ def random_runs(ir: ControllerIR, count: int, seed: int) -> list[Run]:
 
 
 __all__ = ["Run", "Start", "branch_runs", "random_runs", "replay", "scenario_runs",
-           "search_runs", "shaper_path", "shaper_vectors"]
+           "search_runs", "shaper_path", "shaper_vectors", "start_state"]

@@ -15,13 +15,12 @@ import numpy as np
 
 from ..build_supervisor import SupervisorBuild
 from ..codegen.ir import round_to
-from ..codegen.reference import State
 from ..codegen.supervisor_ir import (
     SupervisorIR,
 )
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..verify.mission_flight import copy_state
-from .inputs import Start, branch_runs, random_runs, search_runs
+from .inputs import Start, branch_runs, random_runs, search_runs, start_state
 from .sup_target import SupRun, replay
 
 # --------------------------------------------------------------------------- inputs
@@ -47,8 +46,7 @@ def _in_mode(ref: SupervisorReference, m: int, start: Start | None) -> SupState:
     st.mode = m
     if start is not None:
         r = ref.real
-        st.modes[m] = State([r(a) for a in start.x], [r(a) for a in start.cmd],
-                            start.fault_count, start.status)
+        st.modes[m] = start_state(ref.refs[m], start)
         st.cmd = [r(a) for a in start.cmd]
     return st
 
@@ -192,8 +190,7 @@ def random_sup_runs(sb: SupervisorBuild, count: int, seed: int) -> list[SupRun]:
         for m in range(len(ir.modes)):
             s = per_mode[m][n].start
             assert s is not None
-            st.modes[m] = State([ref.real(a) for a in s.x], [ref.real(a) for a in s.cmd],
-                                s.fault_count, s.status)
+            st.modes[m] = start_state(ref.refs[m], s)
         mode = int(rng.integers(0, len(ir.modes)))
         st.mode = mode
         st.cmd = list(st.modes[mode].cmd)
