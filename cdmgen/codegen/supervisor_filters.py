@@ -100,10 +100,11 @@ def c_shaper_handover(m: ModeIR, sup: SupervisorIR) -> list[str]:
                      "references */")
         for k, kk, off_src, off_dst in pairs:
             y = f"s->{ms.name}.sy[{kk}]"
-            if off_src != 0.0:
-                y = f"{y} + {c_const(off_src, sup)}"  # type: ignore[arg-type]
+            real = f"{sup.name}_real_t"
+            if off_src != 0.0:   # each operation rounded to the type (a cast: x87 is wider)
+                y = f"({real})({y} + {c_const(off_src, sup)})"  # type: ignore[arg-type]
             if off_dst != 0.0:
-                y = f"({y}) - {c_const(off_dst, sup)}"  # type: ignore[arg-type]
+                y = f"({real})({y} - {c_const(off_dst, sup)})"  # type: ignore[arg-type]
             cases += [f"    sy0[{k}] = {y};", f"    sd0[{k}] = s->{ms.name}.sd[{kk}];"]
         cases.append("    break;")
     if cases:

@@ -179,8 +179,11 @@ static r50_hover_full_real_t r50_hover_full_shape1_(r50_hover_full_real_t t, r50
         }
         m = (neg != 0) ? -c : c;
     }
-    *dn = m;
-    return t - (e - m);
+    {
+        const r50_hover_full_real_t en = e - m;  /* (rounded to the type here: the x87 evaluates wider) */
+        *dn = m;
+        return t - en;
+    }
 }
 
 /* the shaped references rs[] and their moves dn[] from the shaper state (y[], d[]) */

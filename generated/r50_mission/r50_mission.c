@@ -196,8 +196,11 @@ static r50_mission_real_t r50_mission_hover_shape1_(r50_mission_real_t t, r50_mi
         }
         m = (neg != 0) ? -c : c;
     }
-    *dn = m;
-    return t - (e - m);
+    {
+        const r50_mission_real_t en = e - m;  /* (rounded to the type here: the x87 evaluates wider) */
+        *dn = m;
+        return t - en;
+    }
 }
 
 /* the shaped references rs[] and their moves dn[] from the shaper state (y[], d[]) */
@@ -1359,8 +1362,11 @@ static r50_mission_real_t r50_mission_forward_shape1_(r50_mission_real_t t, r50_
         }
         m = (neg != 0) ? -c : c;
     }
-    *dn = m;
-    return t - (e - m);
+    {
+        const r50_mission_real_t en = e - m;  /* (rounded to the type here: the x87 evaluates wider) */
+        *dn = m;
+        return t - en;
+    }
 }
 
 /* the shaped references rs[] and their moves dn[] from the shaper state (y[], d[]) */
@@ -2523,8 +2529,11 @@ static r50_mission_real_t r50_mission_hover_q_shape1_(r50_mission_real_t t, r50_
         }
         m = (neg != 0) ? -c : c;
     }
-    *dn = m;
-    return t - (e - m);
+    {
+        const r50_mission_real_t en = e - m;  /* (rounded to the type here: the x87 evaluates wider) */
+        *dn = m;
+        return t - en;
+    }
 }
 
 /* the shaped references rs[] and their moves dn[] from the shaper state (y[], d[]) */
@@ -3688,8 +3697,11 @@ static r50_mission_real_t r50_mission_forward_q_shape1_(r50_mission_real_t t, r5
         }
         m = (neg != 0) ? -c : c;
     }
-    *dn = m;
-    return t - (e - m);
+    {
+        const r50_mission_real_t en = e - m;  /* (rounded to the type here: the x87 evaluates wider) */
+        *dn = m;
+        return t - en;
+    }
 }
 
 /* the shaped references rs[] and their moves dn[] from the shaper state (y[], d[]) */
@@ -4779,7 +4791,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         sd0[3] = 0.0f;
         switch (from) {
         case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = s->forward.sy[0] + r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]);
             sd0[0] = s->forward.sd[0];
             sy0[1] = s->forward.sy[1];
             sd0[1] = s->forward.sd[1];
@@ -4799,7 +4811,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->hover_q.sd[3];
             break;
         case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = s->forward_q.sy[0] + r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]);
             sd0[0] = s->forward_q.sd[0];
             sy0[1] = s->forward_q.sy[1];
             sd0[1] = s->forward_q.sd[1];
@@ -4863,7 +4875,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         sd0[3] = 0.0f;
         switch (from) {
         case R50_MISSION_MODE_HOVER:  /* from mode hover: its shaped references */
-            sy0[0] = (s->hover.sy[0]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->hover.sy[0] - r50_mission_k_[2]);
             sd0[0] = s->hover.sd[0];
             sy0[1] = s->hover.sy[1];
             sd0[1] = s->hover.sd[1];
@@ -4873,7 +4885,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->hover.sd[3];
             break;
         case R50_MISSION_MODE_HOVER_Q:  /* from mode hover_q: its shaped references */
-            sy0[0] = (s->hover_q.sy[0]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->hover_q.sy[0] - r50_mission_k_[2]);
             sd0[0] = s->hover_q.sd[0];
             sy0[1] = s->hover_q.sy[1];
             sd0[1] = s->hover_q.sd[1];
@@ -4883,7 +4895,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->hover_q.sd[3];
             break;
         case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = (s->forward_q.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);
             sd0[0] = s->forward_q.sd[0];
             sy0[1] = s->forward_q.sy[1];
             sd0[1] = s->forward_q.sd[1];
@@ -4957,7 +4969,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->hover.sd[3];
             break;
         case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = s->forward.sy[0] + r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]);
             sd0[0] = s->forward.sd[0];
             sy0[1] = s->forward.sy[1];
             sd0[1] = s->forward.sd[1];
@@ -4967,7 +4979,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->forward.sd[3];
             break;
         case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = s->forward_q.sy[0] + r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]);
             sd0[0] = s->forward_q.sd[0];
             sy0[1] = s->forward_q.sy[1];
             sd0[1] = s->forward_q.sd[1];
@@ -5031,7 +5043,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         sd0[3] = 0.0f;
         switch (from) {
         case R50_MISSION_MODE_HOVER:  /* from mode hover: its shaped references */
-            sy0[0] = (s->hover.sy[0]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->hover.sy[0] - r50_mission_k_[2]);
             sd0[0] = s->hover.sd[0];
             sy0[1] = s->hover.sy[1];
             sd0[1] = s->hover.sd[1];
@@ -5041,7 +5053,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->hover.sd[3];
             break;
         case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = (s->forward.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);
             sd0[0] = s->forward.sd[0];
             sy0[1] = s->forward.sy[1];
             sd0[1] = s->forward.sd[1];
@@ -5051,7 +5063,7 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
             sd0[3] = s->forward.sd[3];
             break;
         case R50_MISSION_MODE_HOVER_Q:  /* from mode hover_q: its shaped references */
-            sy0[0] = (s->hover_q.sy[0]) - r50_mission_k_[2];
+            sy0[0] = (r50_mission_real_t)(s->hover_q.sy[0] - r50_mission_k_[2]);
             sd0[0] = s->hover_q.sd[0];
             sy0[1] = s->hover_q.sy[1];
             sd0[1] = s->hover_q.sd[1];
