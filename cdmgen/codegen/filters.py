@@ -313,26 +313,30 @@ def c_shaper_calls(ir: ControllerIR, y: str, d: str) -> list[str]:
     return out
 
 
+def shaper_rest_lines(ir: ControllerIR, k: int, ref: str = "ref") -> list[str]:
+    """Statements that start shaped reference ``k`` at rest at its (clamped) reference."""
+    assert ir.shaper is not None
+    q = ir.shaper.refs[k]
+    i = q.index
+    out = [f"sy0[{k}] = {ref}[{i}];  /* {c_comment(ir.ref_names[i])} */"]
+    if q.magnitude is not None:
+        m = c_const(q.magnitude, ir)
+        out += [f"if (sy0[{k}] > {m}) {{", f"    sy0[{k}] = {m};",
+                f"}} else if (sy0[{k}] < -{m}) {{", f"    sy0[{k}] = -{m};", "} else {",
+                "    /* within its magnitude */", "}"]
+    out.append(f"sd0[{k}] = {c_real(0.0, ir.dtype)};")
+    return out
+
+
 def c_shaper_start(ir: ControllerIR, ref: str = "ref") -> list[str]:
     """The statements that restart the shaper at rest at each (clamped) reference.
 
     They read the references from the array ``ref`` and write ``sy0[]`` and ``sd0[]`` (the
     start ``name_reset`` hands ``name_reset_at_``).
     """
-    out: list[str] = []
     if ir.shaper is None:
-        return out
-    zero = c_real(0.0, ir.dtype)
-    for k, q in enumerate(ir.shaper.refs):
-        i = q.index
-        out.append(f"sy0[{k}] = {ref}[{i}];  /* {c_comment(ir.ref_names[i])} */")
-        if q.magnitude is not None:
-            m = c_const(q.magnitude, ir)
-            out += [f"if (sy0[{k}] > {m}) {{", f"    sy0[{k}] = {m};",
-                    f"}} else if (sy0[{k}] < -{m}) {{", f"    sy0[{k}] = -{m};", "} else {",
-                    "    /* within its magnitude */", "}"]
-        out.append(f"sd0[{k}] = {zero};")
-    return out
+        return []
+    return [line for k in range(len(ir.shaper.refs)) for line in shaper_rest_lines(ir, k, ref)]
 
 
 def c_shaper_commit(ir: ControllerIR) -> list[str]:

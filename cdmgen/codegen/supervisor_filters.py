@@ -6,7 +6,7 @@ Registered in the one environment of :mod:`cdmgen.codegen.render` beside
 
 from __future__ import annotations
 
-from .filters import c_const, c_input, c_shaper_start
+from .filters import c_const, c_input, shaper_rest_lines
 from .supervisor_ir import ModeIR, SupervisorIR, TransitionIR
 
 
@@ -85,30 +85,55 @@ def c_rate_clamp(sup: SupervisorIR) -> list[str]:
 def c_shaper_handover(m: ModeIR, sup: SupervisorIR) -> list[str]:
     """Statements that set ``sy0[]``, ``sd0[]``: the start of mode ``m``'s reference shaper.
 
-    At rest at its references (``r[]``, the mode's inputs); then, entered from another mode
-    (``from``) that shapes the same signals, its shaped references and moves, the trims
-    undone and applied (:meth:`SupervisorIR.shaper_handover`).
+    ``name_reset_mode_`` is the step's (``name_reset`` has its own path): it enters mode
+    ``m`` through a transition from ``from``, or (the safe mode only) from an invalid mode.
+    Per source of a transition into ``m``, its shaped references are taken over
+    (:meth:`SupervisorIR.shaper_handover`: the trims undone and applied, each operation
+    rounded to the type), the others start at rest at ``r[]`` (the mode's inputs). The safe
+    mode's ``default`` (an invalid mode) starts every one at rest; for another mode the
+    last source is the ``default`` (the step enters it only through its transitions), so
+    every arm is one the step can take.
     """
+    c = m.controller
+    assert c.shaper is not None
     dst = sup.modes.index(m)
-    out = c_shaper_start(m.controller, "r")
-    cases: list[str] = []
-    for src, ms in enumerate(sup.modes):
-        pairs = sup.shaper_handover(dst, src)
-        if not pairs:
-            continue
-        cases.append(f"case {c_mode_macro(ms, sup)}:  /* from mode {ms.name}: its shaped "
-                     "references */")
-        for k, kk, off_src, off_dst in pairs:
+    real = f"{sup.name}_real_t"
+
+    def arm(src: int | None) -> list[str]:
+        pairs = {k: (kk, a, b) for k, kk, a, b in sup.shaper_handover(dst, src)}
+        out: list[str] = []
+        ms = None if src is None else sup.modes[src]
+        for k in range(len(c.shaper.refs)):  # type: ignore[union-attr]
+            if k not in pairs or ms is None:
+                out += shaper_rest_lines(c, k, "r")
+                continue
+            kk, off_src, off_dst = pairs[k]
             y = f"s->{ms.name}.sy[{kk}]"
-            real = f"{sup.name}_real_t"
             if off_src != 0.0:   # each operation rounded to the type (a cast: x87 is wider)
                 y = f"({real})({y} + {c_const(off_src, sup)})"  # type: ignore[arg-type]
             if off_dst != 0.0:
                 y = f"({real})({y} - {c_const(off_dst, sup)})"  # type: ignore[arg-type]
-            cases += [f"    sy0[{k}] = {y};", f"    sd0[{k}] = s->{ms.name}.sd[{kk}];"]
-        cases.append("    break;")
-    if cases:
-        out += ["switch (from) {", *cases, "default:  /* at rest */", "    break;", "}"]
+            out += [f"sy0[{k}] = {y};  /* from mode {ms.name} */",
+                    f"sd0[{k}] = s->{ms.name}.sd[{kk}];"]
+        return out
+
+    sources = sorted({t.src for t in sup.transitions if t.dst == dst})
+    arms = [(src, arm(src)) for src in sources]
+    if dst == sup.safe:
+        default, why = arm(None), "an invalid mode: at rest"
+    elif arms:
+        src, default = arms.pop()
+        why = (f"from mode {sup.modes[src].name} (the step enters mode {m.name} only "
+               "through its transitions)")
+    else:
+        default, why = arm(None), "not entered by the step: at rest"
+    if not arms:
+        return [f"/* {why} */", *default]
+    out = ["switch (from) {"]
+    for src, lines in arms:
+        out += [f"case {c_mode_macro(sup.modes[src], sup)}:", *(f"    {x}" for x in lines),
+                "    break;"]
+    out += [f"default:  /* {why} */", *(f"    {x}" for x in default), "    break;", "}"]
     return out
 
 

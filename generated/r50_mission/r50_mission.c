@@ -715,6 +715,51 @@ static int r50_mission_hover_reset_at_(r50_mission_hover_state_t *s, const r50_m
     return result;
 }
 
+static R50_MISSION_NOINLINE_ int r50_mission_hover_reset(r50_mission_hover_state_t *s, const r50_mission_real_t hold[R50_MISSION_HOVER_NU],
+                                                         const r50_mission_real_t ref[R50_MISSION_HOVER_NR], const r50_mission_real_t meas[R50_MISSION_HOVER_NY])
+{
+    /* the shaper restarts at rest at each reference (clamped to its magnitude) */
+    r50_mission_real_t sy0[R50_MISSION_HOVER_NS];
+    r50_mission_real_t sd0[R50_MISSION_HOVER_NS];
+    sy0[0] = ref[0];  /* u_ref */
+    if (sy0[0] > r50_mission_hover_k_[42]) {
+        sy0[0] = r50_mission_hover_k_[42];
+    } else if (sy0[0] < -r50_mission_hover_k_[42]) {
+        sy0[0] = -r50_mission_hover_k_[42];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[0] = 0.0f;
+    sy0[1] = ref[1];  /* w_ref */
+    if (sy0[1] > r50_mission_hover_k_[46]) {
+        sy0[1] = r50_mission_hover_k_[46];
+    } else if (sy0[1] < -r50_mission_hover_k_[46]) {
+        sy0[1] = -r50_mission_hover_k_[46];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[1] = 0.0f;
+    sy0[2] = ref[2];  /* v_ref */
+    if (sy0[2] > r50_mission_hover_k_[50]) {
+        sy0[2] = r50_mission_hover_k_[50];
+    } else if (sy0[2] < -r50_mission_hover_k_[50]) {
+        sy0[2] = -r50_mission_hover_k_[50];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[2] = 0.0f;
+    sy0[3] = ref[3];  /* r_ref */
+    if (sy0[3] > r50_mission_hover_k_[54]) {
+        sy0[3] = r50_mission_hover_k_[54];
+    } else if (sy0[3] < -r50_mission_hover_k_[54]) {
+        sy0[3] = -r50_mission_hover_k_[54];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[3] = 0.0f;
+    return r50_mission_hover_reset_at_(s, hold, ref, meas, sy0, sd0);
+}
+
 #ifndef R50_MISSION_NO_SELFTEST
 static R50_MISSION_NOINLINE_ int r50_mission_hover_selftest(void)
 {
@@ -1879,6 +1924,51 @@ static int r50_mission_forward_reset_at_(r50_mission_forward_state_t *s, const r
         s->status = 0u;
     }
     return result;
+}
+
+static R50_MISSION_NOINLINE_ int r50_mission_forward_reset(r50_mission_forward_state_t *s, const r50_mission_real_t hold[R50_MISSION_FORWARD_NU],
+                                                           const r50_mission_real_t ref[R50_MISSION_FORWARD_NR], const r50_mission_real_t meas[R50_MISSION_FORWARD_NY])
+{
+    /* the shaper restarts at rest at each reference (clamped to its magnitude) */
+    r50_mission_real_t sy0[R50_MISSION_FORWARD_NS];
+    r50_mission_real_t sd0[R50_MISSION_FORWARD_NS];
+    sy0[0] = ref[0];  /* u_ref */
+    if (sy0[0] > r50_mission_forward_k_[42]) {
+        sy0[0] = r50_mission_forward_k_[42];
+    } else if (sy0[0] < -r50_mission_forward_k_[42]) {
+        sy0[0] = -r50_mission_forward_k_[42];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[0] = 0.0f;
+    sy0[1] = ref[1];  /* w_ref */
+    if (sy0[1] > r50_mission_forward_k_[46]) {
+        sy0[1] = r50_mission_forward_k_[46];
+    } else if (sy0[1] < -r50_mission_forward_k_[46]) {
+        sy0[1] = -r50_mission_forward_k_[46];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[1] = 0.0f;
+    sy0[2] = ref[2];  /* v_ref */
+    if (sy0[2] > r50_mission_forward_k_[50]) {
+        sy0[2] = r50_mission_forward_k_[50];
+    } else if (sy0[2] < -r50_mission_forward_k_[50]) {
+        sy0[2] = -r50_mission_forward_k_[50];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[2] = 0.0f;
+    sy0[3] = ref[3];  /* r_ref */
+    if (sy0[3] > r50_mission_forward_k_[54]) {
+        sy0[3] = r50_mission_forward_k_[54];
+    } else if (sy0[3] < -r50_mission_forward_k_[54]) {
+        sy0[3] = -r50_mission_forward_k_[54];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[3] = 0.0f;
+    return r50_mission_forward_reset_at_(s, hold, ref, meas, sy0, sd0);
 }
 
 #ifndef R50_MISSION_NO_SELFTEST
@@ -3049,6 +3139,51 @@ static int r50_mission_hover_q_reset_at_(r50_mission_hover_q_state_t *s, const r
     return result;
 }
 
+static R50_MISSION_NOINLINE_ int r50_mission_hover_q_reset(r50_mission_hover_q_state_t *s, const r50_mission_real_t hold[R50_MISSION_HOVER_Q_NU],
+                                                           const r50_mission_real_t ref[R50_MISSION_HOVER_Q_NR], const r50_mission_real_t meas[R50_MISSION_HOVER_Q_NY])
+{
+    /* the shaper restarts at rest at each reference (clamped to its magnitude) */
+    r50_mission_real_t sy0[R50_MISSION_HOVER_Q_NS];
+    r50_mission_real_t sd0[R50_MISSION_HOVER_Q_NS];
+    sy0[0] = ref[0];  /* u_ref */
+    if (sy0[0] > r50_mission_hover_q_k_[43]) {
+        sy0[0] = r50_mission_hover_q_k_[43];
+    } else if (sy0[0] < -r50_mission_hover_q_k_[43]) {
+        sy0[0] = -r50_mission_hover_q_k_[43];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[0] = 0.0f;
+    sy0[1] = ref[1];  /* w_ref */
+    if (sy0[1] > r50_mission_hover_q_k_[47]) {
+        sy0[1] = r50_mission_hover_q_k_[47];
+    } else if (sy0[1] < -r50_mission_hover_q_k_[47]) {
+        sy0[1] = -r50_mission_hover_q_k_[47];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[1] = 0.0f;
+    sy0[2] = ref[2];  /* v_ref */
+    if (sy0[2] > r50_mission_hover_q_k_[51]) {
+        sy0[2] = r50_mission_hover_q_k_[51];
+    } else if (sy0[2] < -r50_mission_hover_q_k_[51]) {
+        sy0[2] = -r50_mission_hover_q_k_[51];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[2] = 0.0f;
+    sy0[3] = ref[3];  /* r_ref */
+    if (sy0[3] > r50_mission_hover_q_k_[55]) {
+        sy0[3] = r50_mission_hover_q_k_[55];
+    } else if (sy0[3] < -r50_mission_hover_q_k_[55]) {
+        sy0[3] = -r50_mission_hover_q_k_[55];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[3] = 0.0f;
+    return r50_mission_hover_q_reset_at_(s, hold, ref, meas, sy0, sd0);
+}
+
 #ifndef R50_MISSION_NO_SELFTEST
 static R50_MISSION_NOINLINE_ int r50_mission_hover_q_selftest(void)
 {
@@ -4217,6 +4352,51 @@ static int r50_mission_forward_q_reset_at_(r50_mission_forward_q_state_t *s, con
     return result;
 }
 
+static R50_MISSION_NOINLINE_ int r50_mission_forward_q_reset(r50_mission_forward_q_state_t *s, const r50_mission_real_t hold[R50_MISSION_FORWARD_Q_NU],
+                                                             const r50_mission_real_t ref[R50_MISSION_FORWARD_Q_NR], const r50_mission_real_t meas[R50_MISSION_FORWARD_Q_NY])
+{
+    /* the shaper restarts at rest at each reference (clamped to its magnitude) */
+    r50_mission_real_t sy0[R50_MISSION_FORWARD_Q_NS];
+    r50_mission_real_t sd0[R50_MISSION_FORWARD_Q_NS];
+    sy0[0] = ref[0];  /* u_ref */
+    if (sy0[0] > r50_mission_forward_q_k_[43]) {
+        sy0[0] = r50_mission_forward_q_k_[43];
+    } else if (sy0[0] < -r50_mission_forward_q_k_[43]) {
+        sy0[0] = -r50_mission_forward_q_k_[43];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[0] = 0.0f;
+    sy0[1] = ref[1];  /* w_ref */
+    if (sy0[1] > r50_mission_forward_q_k_[47]) {
+        sy0[1] = r50_mission_forward_q_k_[47];
+    } else if (sy0[1] < -r50_mission_forward_q_k_[47]) {
+        sy0[1] = -r50_mission_forward_q_k_[47];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[1] = 0.0f;
+    sy0[2] = ref[2];  /* v_ref */
+    if (sy0[2] > r50_mission_forward_q_k_[51]) {
+        sy0[2] = r50_mission_forward_q_k_[51];
+    } else if (sy0[2] < -r50_mission_forward_q_k_[51]) {
+        sy0[2] = -r50_mission_forward_q_k_[51];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[2] = 0.0f;
+    sy0[3] = ref[3];  /* r_ref */
+    if (sy0[3] > r50_mission_forward_q_k_[55]) {
+        sy0[3] = r50_mission_forward_q_k_[55];
+    } else if (sy0[3] < -r50_mission_forward_q_k_[55]) {
+        sy0[3] = -r50_mission_forward_q_k_[55];
+    } else {
+        /* within its magnitude */
+    }
+    sd0[3] = 0.0f;
+    return r50_mission_forward_q_reset_at_(s, hold, ref, meas, sy0, sd0);
+}
+
 #ifndef R50_MISSION_NO_SELFTEST
 static R50_MISSION_NOINLINE_ int r50_mission_forward_q_selftest(void)
 {
@@ -4737,8 +4917,9 @@ static uint16_t r50_mission_count_(uint16_t c, uint16_t dwell)
 }
 
 /* reset the controller of a mode to hold hold[] with this step's inputs (bumpless); 0, or
- * -1 with it untouched (an invalid mode, or a refused reset). Its reference shaper takes
- * over the shaped references of mode from (any other value: at rest at its references) */
+ * -1 with it untouched (an invalid mode, or a refused reset). The step's: its reference
+ * shaper takes over the shaped references of mode from (the mode switched from; the safe
+ * mode from an invalid one: at rest at its references) */
 static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r50_mission_real_t hold[R50_MISSION_NU],
                                    const r50_mission_real_t ref[R50_MISSION_NR], const r50_mission_real_t meas[R50_MISSION_NY],
                                    uint8_t from)
@@ -4753,74 +4934,64 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         r50_mission_real_t sy0[4];
         r50_mission_real_t sd0[4];
         r50_mission_hover_in_(ref, meas, r, m);
-        sy0[0] = r[0];  /* u_ref */
-        if (sy0[0] > r50_mission_hover_k_[42]) {
-            sy0[0] = r50_mission_hover_k_[42];
-        } else if (sy0[0] < -r50_mission_hover_k_[42]) {
-            sy0[0] = -r50_mission_hover_k_[42];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[0] = 0.0f;
-        sy0[1] = r[1];  /* w_ref */
-        if (sy0[1] > r50_mission_hover_k_[46]) {
-            sy0[1] = r50_mission_hover_k_[46];
-        } else if (sy0[1] < -r50_mission_hover_k_[46]) {
-            sy0[1] = -r50_mission_hover_k_[46];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[1] = 0.0f;
-        sy0[2] = r[2];  /* v_ref */
-        if (sy0[2] > r50_mission_hover_k_[50]) {
-            sy0[2] = r50_mission_hover_k_[50];
-        } else if (sy0[2] < -r50_mission_hover_k_[50]) {
-            sy0[2] = -r50_mission_hover_k_[50];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[2] = 0.0f;
-        sy0[3] = r[3];  /* r_ref */
-        if (sy0[3] > r50_mission_hover_k_[54]) {
-            sy0[3] = r50_mission_hover_k_[54];
-        } else if (sy0[3] < -r50_mission_hover_k_[54]) {
-            sy0[3] = -r50_mission_hover_k_[54];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[3] = 0.0f;
         switch (from) {
-        case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]);
+        case R50_MISSION_MODE_FORWARD:
+            sy0[0] = (r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]);  /* from mode forward */
             sd0[0] = s->forward.sd[0];
-            sy0[1] = s->forward.sy[1];
+            sy0[1] = s->forward.sy[1];  /* from mode forward */
             sd0[1] = s->forward.sd[1];
-            sy0[2] = s->forward.sy[2];
+            sy0[2] = s->forward.sy[2];  /* from mode forward */
             sd0[2] = s->forward.sd[2];
-            sy0[3] = s->forward.sy[3];
+            sy0[3] = s->forward.sy[3];  /* from mode forward */
             sd0[3] = s->forward.sd[3];
             break;
-        case R50_MISSION_MODE_HOVER_Q:  /* from mode hover_q: its shaped references */
-            sy0[0] = s->hover_q.sy[0];
+        case R50_MISSION_MODE_HOVER_Q:
+            sy0[0] = s->hover_q.sy[0];  /* from mode hover_q */
             sd0[0] = s->hover_q.sd[0];
-            sy0[1] = s->hover_q.sy[1];
+            sy0[1] = s->hover_q.sy[1];  /* from mode hover_q */
             sd0[1] = s->hover_q.sd[1];
-            sy0[2] = s->hover_q.sy[2];
+            sy0[2] = s->hover_q.sy[2];  /* from mode hover_q */
             sd0[2] = s->hover_q.sd[2];
-            sy0[3] = s->hover_q.sy[3];
+            sy0[3] = s->hover_q.sy[3];  /* from mode hover_q */
             sd0[3] = s->hover_q.sd[3];
             break;
-        case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]);
-            sd0[0] = s->forward_q.sd[0];
-            sy0[1] = s->forward_q.sy[1];
-            sd0[1] = s->forward_q.sd[1];
-            sy0[2] = s->forward_q.sy[2];
-            sd0[2] = s->forward_q.sd[2];
-            sy0[3] = s->forward_q.sy[3];
-            sd0[3] = s->forward_q.sd[3];
-            break;
-        default:  /* at rest */
+        default:  /* an invalid mode: at rest */
+            sy0[0] = r[0];  /* u_ref */
+            if (sy0[0] > r50_mission_hover_k_[42]) {
+                sy0[0] = r50_mission_hover_k_[42];
+            } else if (sy0[0] < -r50_mission_hover_k_[42]) {
+                sy0[0] = -r50_mission_hover_k_[42];
+            } else {
+                /* within its magnitude */
+            }
+            sd0[0] = 0.0f;
+            sy0[1] = r[1];  /* w_ref */
+            if (sy0[1] > r50_mission_hover_k_[46]) {
+                sy0[1] = r50_mission_hover_k_[46];
+            } else if (sy0[1] < -r50_mission_hover_k_[46]) {
+                sy0[1] = -r50_mission_hover_k_[46];
+            } else {
+                /* within its magnitude */
+            }
+            sd0[1] = 0.0f;
+            sy0[2] = r[2];  /* v_ref */
+            if (sy0[2] > r50_mission_hover_k_[50]) {
+                sy0[2] = r50_mission_hover_k_[50];
+            } else if (sy0[2] < -r50_mission_hover_k_[50]) {
+                sy0[2] = -r50_mission_hover_k_[50];
+            } else {
+                /* within its magnitude */
+            }
+            sd0[2] = 0.0f;
+            sy0[3] = r[3];  /* r_ref */
+            if (sy0[3] > r50_mission_hover_k_[54]) {
+                sy0[3] = r50_mission_hover_k_[54];
+            } else if (sy0[3] < -r50_mission_hover_k_[54]) {
+                sy0[3] = -r50_mission_hover_k_[54];
+            } else {
+                /* within its magnitude */
+            }
+            sd0[3] = 0.0f;
             break;
         }
         result = r50_mission_hover_reset_at_(&s->hover, hold, r, m, sy0, sd0);
@@ -4837,74 +5008,26 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         r50_mission_real_t sy0[4];
         r50_mission_real_t sd0[4];
         r50_mission_forward_in_(ref, meas, r, m);
-        sy0[0] = r[0];  /* u_ref */
-        if (sy0[0] > r50_mission_forward_k_[42]) {
-            sy0[0] = r50_mission_forward_k_[42];
-        } else if (sy0[0] < -r50_mission_forward_k_[42]) {
-            sy0[0] = -r50_mission_forward_k_[42];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[0] = 0.0f;
-        sy0[1] = r[1];  /* w_ref */
-        if (sy0[1] > r50_mission_forward_k_[46]) {
-            sy0[1] = r50_mission_forward_k_[46];
-        } else if (sy0[1] < -r50_mission_forward_k_[46]) {
-            sy0[1] = -r50_mission_forward_k_[46];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[1] = 0.0f;
-        sy0[2] = r[2];  /* v_ref */
-        if (sy0[2] > r50_mission_forward_k_[50]) {
-            sy0[2] = r50_mission_forward_k_[50];
-        } else if (sy0[2] < -r50_mission_forward_k_[50]) {
-            sy0[2] = -r50_mission_forward_k_[50];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[2] = 0.0f;
-        sy0[3] = r[3];  /* r_ref */
-        if (sy0[3] > r50_mission_forward_k_[54]) {
-            sy0[3] = r50_mission_forward_k_[54];
-        } else if (sy0[3] < -r50_mission_forward_k_[54]) {
-            sy0[3] = -r50_mission_forward_k_[54];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[3] = 0.0f;
         switch (from) {
-        case R50_MISSION_MODE_HOVER:  /* from mode hover: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->hover.sy[0] - r50_mission_k_[2]);
+        case R50_MISSION_MODE_HOVER:
+            sy0[0] = (r50_mission_real_t)(s->hover.sy[0] - r50_mission_k_[2]);  /* from mode hover */
             sd0[0] = s->hover.sd[0];
-            sy0[1] = s->hover.sy[1];
+            sy0[1] = s->hover.sy[1];  /* from mode hover */
             sd0[1] = s->hover.sd[1];
-            sy0[2] = s->hover.sy[2];
+            sy0[2] = s->hover.sy[2];  /* from mode hover */
             sd0[2] = s->hover.sd[2];
-            sy0[3] = s->hover.sy[3];
+            sy0[3] = s->hover.sy[3];  /* from mode hover */
             sd0[3] = s->hover.sd[3];
             break;
-        case R50_MISSION_MODE_HOVER_Q:  /* from mode hover_q: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->hover_q.sy[0] - r50_mission_k_[2]);
-            sd0[0] = s->hover_q.sd[0];
-            sy0[1] = s->hover_q.sy[1];
-            sd0[1] = s->hover_q.sd[1];
-            sy0[2] = s->hover_q.sy[2];
-            sd0[2] = s->hover_q.sd[2];
-            sy0[3] = s->hover_q.sy[3];
-            sd0[3] = s->hover_q.sd[3];
-            break;
-        case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);
+        default:  /* from mode forward_q (the step enters mode forward only through its transitions) */
+            sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);  /* from mode forward_q */
             sd0[0] = s->forward_q.sd[0];
-            sy0[1] = s->forward_q.sy[1];
+            sy0[1] = s->forward_q.sy[1];  /* from mode forward_q */
             sd0[1] = s->forward_q.sd[1];
-            sy0[2] = s->forward_q.sy[2];
+            sy0[2] = s->forward_q.sy[2];  /* from mode forward_q */
             sd0[2] = s->forward_q.sd[2];
-            sy0[3] = s->forward_q.sy[3];
+            sy0[3] = s->forward_q.sy[3];  /* from mode forward_q */
             sd0[3] = s->forward_q.sd[3];
-            break;
-        default:  /* at rest */
             break;
         }
         result = r50_mission_forward_reset_at_(&s->forward, hold, r, m, sy0, sd0);
@@ -4921,76 +5044,15 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         r50_mission_real_t sy0[4];
         r50_mission_real_t sd0[4];
         r50_mission_hover_q_in_(ref, meas, r, m);
-        sy0[0] = r[0];  /* u_ref */
-        if (sy0[0] > r50_mission_hover_q_k_[43]) {
-            sy0[0] = r50_mission_hover_q_k_[43];
-        } else if (sy0[0] < -r50_mission_hover_q_k_[43]) {
-            sy0[0] = -r50_mission_hover_q_k_[43];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[0] = 0.0f;
-        sy0[1] = r[1];  /* w_ref */
-        if (sy0[1] > r50_mission_hover_q_k_[47]) {
-            sy0[1] = r50_mission_hover_q_k_[47];
-        } else if (sy0[1] < -r50_mission_hover_q_k_[47]) {
-            sy0[1] = -r50_mission_hover_q_k_[47];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[1] = 0.0f;
-        sy0[2] = r[2];  /* v_ref */
-        if (sy0[2] > r50_mission_hover_q_k_[51]) {
-            sy0[2] = r50_mission_hover_q_k_[51];
-        } else if (sy0[2] < -r50_mission_hover_q_k_[51]) {
-            sy0[2] = -r50_mission_hover_q_k_[51];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[2] = 0.0f;
-        sy0[3] = r[3];  /* r_ref */
-        if (sy0[3] > r50_mission_hover_q_k_[55]) {
-            sy0[3] = r50_mission_hover_q_k_[55];
-        } else if (sy0[3] < -r50_mission_hover_q_k_[55]) {
-            sy0[3] = -r50_mission_hover_q_k_[55];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[3] = 0.0f;
-        switch (from) {
-        case R50_MISSION_MODE_HOVER:  /* from mode hover: its shaped references */
-            sy0[0] = s->hover.sy[0];
-            sd0[0] = s->hover.sd[0];
-            sy0[1] = s->hover.sy[1];
-            sd0[1] = s->hover.sd[1];
-            sy0[2] = s->hover.sy[2];
-            sd0[2] = s->hover.sd[2];
-            sy0[3] = s->hover.sy[3];
-            sd0[3] = s->hover.sd[3];
-            break;
-        case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]);
-            sd0[0] = s->forward.sd[0];
-            sy0[1] = s->forward.sy[1];
-            sd0[1] = s->forward.sd[1];
-            sy0[2] = s->forward.sy[2];
-            sd0[2] = s->forward.sd[2];
-            sy0[3] = s->forward.sy[3];
-            sd0[3] = s->forward.sd[3];
-            break;
-        case R50_MISSION_MODE_FORWARD_Q:  /* from mode forward_q: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->forward_q.sy[0] + r50_mission_k_[2]);
-            sd0[0] = s->forward_q.sd[0];
-            sy0[1] = s->forward_q.sy[1];
-            sd0[1] = s->forward_q.sd[1];
-            sy0[2] = s->forward_q.sy[2];
-            sd0[2] = s->forward_q.sd[2];
-            sy0[3] = s->forward_q.sy[3];
-            sd0[3] = s->forward_q.sd[3];
-            break;
-        default:  /* at rest */
-            break;
-        }
+        /* from mode hover (the step enters mode hover_q only through its transitions) */
+        sy0[0] = s->hover.sy[0];  /* from mode hover */
+        sd0[0] = s->hover.sd[0];
+        sy0[1] = s->hover.sy[1];  /* from mode hover */
+        sd0[1] = s->hover.sd[1];
+        sy0[2] = s->hover.sy[2];  /* from mode hover */
+        sd0[2] = s->hover.sd[2];
+        sy0[3] = s->hover.sy[3];  /* from mode hover */
+        sd0[3] = s->hover.sd[3];
         result = r50_mission_hover_q_reset_at_(&s->hover_q, hold, r, m, sy0, sd0);
         if (result == 0) {
             for (j = 0; j < R50_MISSION_NU; ++j) {
@@ -5005,77 +5067,78 @@ static int r50_mission_reset_mode_(r50_mission_state_t *s, uint8_t mode, const r
         r50_mission_real_t sy0[4];
         r50_mission_real_t sd0[4];
         r50_mission_forward_q_in_(ref, meas, r, m);
-        sy0[0] = r[0];  /* u_ref */
-        if (sy0[0] > r50_mission_forward_q_k_[43]) {
-            sy0[0] = r50_mission_forward_q_k_[43];
-        } else if (sy0[0] < -r50_mission_forward_q_k_[43]) {
-            sy0[0] = -r50_mission_forward_q_k_[43];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[0] = 0.0f;
-        sy0[1] = r[1];  /* w_ref */
-        if (sy0[1] > r50_mission_forward_q_k_[47]) {
-            sy0[1] = r50_mission_forward_q_k_[47];
-        } else if (sy0[1] < -r50_mission_forward_q_k_[47]) {
-            sy0[1] = -r50_mission_forward_q_k_[47];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[1] = 0.0f;
-        sy0[2] = r[2];  /* v_ref */
-        if (sy0[2] > r50_mission_forward_q_k_[51]) {
-            sy0[2] = r50_mission_forward_q_k_[51];
-        } else if (sy0[2] < -r50_mission_forward_q_k_[51]) {
-            sy0[2] = -r50_mission_forward_q_k_[51];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[2] = 0.0f;
-        sy0[3] = r[3];  /* r_ref */
-        if (sy0[3] > r50_mission_forward_q_k_[55]) {
-            sy0[3] = r50_mission_forward_q_k_[55];
-        } else if (sy0[3] < -r50_mission_forward_q_k_[55]) {
-            sy0[3] = -r50_mission_forward_q_k_[55];
-        } else {
-            /* within its magnitude */
-        }
-        sd0[3] = 0.0f;
-        switch (from) {
-        case R50_MISSION_MODE_HOVER:  /* from mode hover: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->hover.sy[0] - r50_mission_k_[2]);
-            sd0[0] = s->hover.sd[0];
-            sy0[1] = s->hover.sy[1];
-            sd0[1] = s->hover.sd[1];
-            sy0[2] = s->hover.sy[2];
-            sd0[2] = s->hover.sd[2];
-            sy0[3] = s->hover.sy[3];
-            sd0[3] = s->hover.sd[3];
-            break;
-        case R50_MISSION_MODE_FORWARD:  /* from mode forward: its shaped references */
-            sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);
-            sd0[0] = s->forward.sd[0];
-            sy0[1] = s->forward.sy[1];
-            sd0[1] = s->forward.sd[1];
-            sy0[2] = s->forward.sy[2];
-            sd0[2] = s->forward.sd[2];
-            sy0[3] = s->forward.sy[3];
-            sd0[3] = s->forward.sd[3];
-            break;
-        case R50_MISSION_MODE_HOVER_Q:  /* from mode hover_q: its shaped references */
-            sy0[0] = (r50_mission_real_t)(s->hover_q.sy[0] - r50_mission_k_[2]);
-            sd0[0] = s->hover_q.sd[0];
-            sy0[1] = s->hover_q.sy[1];
-            sd0[1] = s->hover_q.sd[1];
-            sy0[2] = s->hover_q.sy[2];
-            sd0[2] = s->hover_q.sd[2];
-            sy0[3] = s->hover_q.sy[3];
-            sd0[3] = s->hover_q.sd[3];
-            break;
-        default:  /* at rest */
-            break;
-        }
+        /* from mode forward (the step enters mode forward_q only through its transitions) */
+        sy0[0] = (r50_mission_real_t)((r50_mission_real_t)(s->forward.sy[0] + r50_mission_k_[2]) - r50_mission_k_[2]);  /* from mode forward */
+        sd0[0] = s->forward.sd[0];
+        sy0[1] = s->forward.sy[1];  /* from mode forward */
+        sd0[1] = s->forward.sd[1];
+        sy0[2] = s->forward.sy[2];  /* from mode forward */
+        sd0[2] = s->forward.sd[2];
+        sy0[3] = s->forward.sy[3];  /* from mode forward */
+        sd0[3] = s->forward.sd[3];
         result = r50_mission_forward_q_reset_at_(&s->forward_q, hold, r, m, sy0, sd0);
+        if (result == 0) {
+            for (j = 0; j < R50_MISSION_NU; ++j) {
+                s->cmd[j] = s->forward_q.cmd[j];
+            }
+        }
+        break;
+    }
+    default:
+        break;
+    }
+    return result;
+}
+
+/* name_reset's: the controller of a mode reset to hold hold[] (bumpless), its reference
+ * shaper at rest at its references; 0, or -1 with it untouched */
+static int r50_mission_reset_held_(r50_mission_state_t *s, uint8_t mode, const r50_mission_real_t hold[R50_MISSION_NU],
+                                   const r50_mission_real_t ref[R50_MISSION_NR], const r50_mission_real_t meas[R50_MISSION_NY])
+{
+    int result = -1;
+    int j;
+    switch (mode) {
+    case R50_MISSION_MODE_HOVER: {
+        r50_mission_real_t r[4];
+        r50_mission_real_t m[6];
+        r50_mission_hover_in_(ref, meas, r, m);
+        result = r50_mission_hover_reset(&s->hover, hold, r, m);
+        if (result == 0) {
+            for (j = 0; j < R50_MISSION_NU; ++j) {
+                s->cmd[j] = s->hover.cmd[j];
+            }
+        }
+        break;
+    }
+    case R50_MISSION_MODE_FORWARD: {
+        r50_mission_real_t r[4];
+        r50_mission_real_t m[6];
+        r50_mission_forward_in_(ref, meas, r, m);
+        result = r50_mission_forward_reset(&s->forward, hold, r, m);
+        if (result == 0) {
+            for (j = 0; j < R50_MISSION_NU; ++j) {
+                s->cmd[j] = s->forward.cmd[j];
+            }
+        }
+        break;
+    }
+    case R50_MISSION_MODE_HOVER_Q: {
+        r50_mission_real_t r[4];
+        r50_mission_real_t m[6];
+        r50_mission_hover_q_in_(ref, meas, r, m);
+        result = r50_mission_hover_q_reset(&s->hover_q, hold, r, m);
+        if (result == 0) {
+            for (j = 0; j < R50_MISSION_NU; ++j) {
+                s->cmd[j] = s->hover_q.cmd[j];
+            }
+        }
+        break;
+    }
+    case R50_MISSION_MODE_FORWARD_Q: {
+        r50_mission_real_t r[4];
+        r50_mission_real_t m[6];
+        r50_mission_forward_q_in_(ref, meas, r, m);
+        result = r50_mission_forward_q_reset(&s->forward_q, hold, r, m);
         if (result == 0) {
             for (j = 0; j < R50_MISSION_NU; ++j) {
                 s->cmd[j] = s->forward_q.cmd[j];
@@ -5259,7 +5322,7 @@ int r50_mission_reset(r50_mission_state_t *s, const r50_mission_real_t hold[R50_
     for (j = 0; j < R50_MISSION_NU; ++j) {
         h[j] = hold[j];  /* hold[] may be s->cmd */
     }
-    result = r50_mission_reset_mode_(s, mode, h, ref, meas, (uint8_t)R50_MISSION_NMODES);
+    result = r50_mission_reset_held_(s, mode, h, ref, meas);
     if (result == 0) {
         s->mode = mode;
         r50_mission_clear_counts_(s);
