@@ -45,7 +45,8 @@ UNREACHABLE_DISPATCH = (
     "after a switch the mode is the transition's destination, from the const table of "
     "destinations, every one a mode number (supervisor_ir.validate): the dispatch's default "
     "(mode out of range) of the copy gcc made on the switch path cannot run; the invalid "
-    "mode value is handled before (the safe mode) and covered there")
+    "mode value is handled before (the safe mode) and covered there (with a reference "
+    "shaper, name_reset_mode_ is the step's alone, called with those modes only)")
 
 
 def _dispatch_after_switch(where: str, name: str, src: Sequence[str]) -> bool:
@@ -56,11 +57,17 @@ def _dispatch_after_switch(where: str, name: str, src: Sequence[str]) -> bool:
     range check (:data:`UNREACHABLE_DISPATCH`).
     """
     m = re.search(r"\.c:(\d+)\)", where)
-    if m is None or where.split("+", 1)[0] not in (f"{name}_step", f"{name}_limit_"):
+    fn = where.split("+", 1)[0]
+    if m is None or fn not in (f"{name}_step", f"{name}_limit_", f"{name}_reset_mode_"):
         return False
     line = int(m.group(1))
     if not 0 < line <= len(src):
         return False
+    if fn == f"{name}_reset_mode_":
+        # with a reference shaper name_reset has its own path (name_reset_held_): the step's
+        # reset dispatch is called with a transition's destination or the safe mode only
+        return src[line - 1].strip() == "switch (mode) {" and any(
+            "static int " + f"{name}_reset_held_(" in t for t in src)
     # the rate limit's dispatch (name_limit_) runs after the step made the mode valid too
     if f"{name}_run_(s, ref, meas, cmd)" in src[line - 1] or \
             "/* the active mode (valid here) */" in src[line - 1]:
@@ -78,7 +85,8 @@ def walk_nan_outcome(image: Image, sb: SupervisorBuild, src: Sequence[str],
 
     :func:`cdmgen.wcet.reset_walk.unordered_only` finds, in the binary, the VCMP whose
     unordered result alone reaches the outcome; its source line names the walk (the
-    command of the ``h = hold[j];`` above it, in the mode of the ``_reset(`` above that).
+    command of the ``h = hold[j];`` above it, in the mode of the ``_reset(`` (with a
+    reference shaper ``_reset_at_(``) above that).
 
     Returns
     -------
@@ -87,7 +95,7 @@ def walk_nan_outcome(image: Image, sb: SupervisorBuild, src: Sequence[str],
     """
     fn = image.function_at(point[0])
     name = sb.ir.name
-    if not fn.startswith(f"{name}_") or not fn.endswith("_reset"):
+    if not fn.startswith(f"{name}_") or not fn.endswith(("_reset", "_reset_at_")):
         return None
     cmp_at = unordered_only(image, fn, point[0], point[1])
     if cmp_at is None:
@@ -101,7 +109,7 @@ def walk_nan_outcome(image: Image, sb: SupervisorBuild, src: Sequence[str],
         got = re.match(r"\s*h = hold\[(\d+)\];", src[n]) if j is None else None
         if got:
             j = int(got.group(1))
-        fm = re.search(rf"\b{name}_(\w+)_reset\(", src[n])
+        fm = re.search(rf"\b{name}_(\w+?)_reset(?:_at_)?\(", src[n])
         if fm:
             mode = fm.group(1)
             break
