@@ -207,11 +207,15 @@ def shaper_sizing(cfg: Config, d: Design, cc: ContinuousController, dc: Discrete
     lims = {n: (lo, hi) for n, lo, hi in cfg.codegen.limits}
     limits = [lims.get(c) for c in cmd_names]
     terms = None
-    if spec.mode == "auto" or any(r.auto for r in spec.refs):
-        u_idx, y_idx = plant_indices(d, cc)
+    sized = spec.mode == "auto" or any(r.auto for r in spec.refs)
+    u_idx, y_idx = plant_indices(d, cc)
+    try:   # given limits too: the build prints the bound they give
         resp = step_responses(d.plant.matrices(), u_idx, y_idx, rounded(dc, cfg.codegen.dtype),
                               len(cc.ref), cfg.discretization.computation_delay)
         terms = loop_terms(resp, dc.sample_time)
+    except DesignError:
+        if sized:
+            raise
     return size_shaper(spec, cc.ref, cmd_names, limits, terms)
 
 

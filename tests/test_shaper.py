@@ -34,7 +34,7 @@ from cdmgen.verify.compile import load
 from cdmgen.verify.loop import CController, RefController, Scenario, bits, simulate
 from cdmgen.verify.scenarios import build_scenarios, saturation_recovery
 
-from .conftest import EXAMPLES, example_build, run_cli
+from .conftest import CASES, EXAMPLES, example_build, run_cli
 
 pytestmark = pytest.mark.xdist_group("shaper")
 
@@ -98,6 +98,19 @@ def test_without_the_shaper_the_c_is_unchanged(tmp_path: Path) -> None:
     (tmp_path / "nokey" / "shp_float32.yaml").write_text(text)
     b = build(load_config(tmp_path / "nokey" / "shp_float32.yaml"))
     assert a.files == b.files and "_shape" not in a.files["shp.c"]
+
+
+def test_given_limits_are_used_as_given() -> None:
+    res = build(load_config(CASES / "shaper_given.yaml"))
+    sh = res.ir.shaper
+    assert sh is not None and len(sh.refs) == 1
+    q = sh.refs[0]
+    assert (q.sized, q.rate, q.accel) == ("given", 0.2, 0.5)
+    assert q.magnitude == float(np.float32(0.3)) and sh.margin == 0.0
+    assert q.rate_step == float(np.float32(0.2 * 0.01))
+    assert q.accel_step == float(np.float32(0.5 * 0.01 * 0.01))
+    assert res.manifest["reference_shaper"]["references"]["y_ref"]["sized"] == "given"
+    assert int(np.isfinite(res.shaper.bound[0])) == 1  # type: ignore[union-attr]
 
 
 # --------------------------------------------------------------------------- bit-exactness
