@@ -10,6 +10,7 @@ import hashlib
 import json
 from dataclasses import replace
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from .codegen.margins import loop_text, sampled_margins
 from .codegen.realize import ContinuousController, controller_from_design
 from .codegen.render import render
 from .codegen.result import BuildResult, float64_variant, plant_indices, tracked_dc_gains
+from .codegen.shaper import ShaperSizing, loop_terms, size_shaper, step_responses
 from .codegen.sizing import sized_to
 from .config.core import Config
 from .design import Design, design, instability_cause
@@ -65,9 +67,27 @@ def _banner(d: Design, cc: ContinuousController, dc: DiscreteController,
     return tuple(lines)
 
 
+def shaper_manifest(ir: ControllerIR, sizing: ShaperSizing) -> dict[str, Any]:
+    """The manifest's ``reference_shaper``: each shaped reference's limits and why."""
+    assert ir.shaper is not None
+    return {
+        "references": {ir.ref_names[q.index]: {
+            "magnitude": q.magnitude, "rate": q.rate, "accel": q.accel,
+            "rate_per_step": q.rate_step, "accel_per_step": q.accel_step, "sized": q.sized}
+            for q in ir.shaper.refs},
+        "margin": ir.shaper.margin,
+        "command_bound": dict(zip(ir.cmd_names, sizing.bound, strict=False)),
+        "why": list(sizing.lines),
+        "note": "rate [unit/s], accel [unit/s^2], magnitude [unit] (null: unbounded); per step "
+                "as the target type holds them; command_bound: |u| in the linear "
+                "sampled-data loop from rest for any references so shaped",
+    }
+
+
 def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
               chk: SampledDataCheck, ir: ControllerIR, files: dict[str, str],
-              warnings: list[str], margins: VehicleMargins | None, req: Outcome) -> str:
+              warnings: list[str], margins: VehicleMargins | None, req: Outcome,
+              shaper: ShaperSizing | None = None) -> str:
     r = rounded(dc, ir.dtype)
     limits = {c.name: ([c.low, c.high] if c.high is not None else None) for c in ir.commands}
     man = {
@@ -104,6 +124,8 @@ def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteCont
         "warnings": warnings,
         "design": d.to_json(),
     }
+    if shaper is not None and ir.shaper is not None:
+        man["reference_shaper"] = shaper_manifest(ir, shaper)
     return json.dumps(man, indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
@@ -217,14 +239,42 @@ def build(cfg: Config) -> BuildResult:
         warnings.append(why)
         req = not_checked(reqs, "sampled-data", why)
     warnings += req.warnings()
-    ir = lower(cfg, dc, cc.ref, cc.meas, tuple(c.command for c in cc.commands),
-               cc.loop.tau, _banner(d, cc, dc, chk), note)
+    cmd_names = tuple(c.command for c in cc.commands)
+    sizing = shaper_sizing(cfg, d, cc, dc, cmd_names)
+    shaper = None if sizing is None else sizing.ir(cfg.codegen.dtype, disc.sample_time)
+    banner = _banner(d, cc, dc, chk)
+    if sizing is not None and shaper is not None:
+        banner += ("Reference shaper: " + sizing.lines[0] + ".",
+                   *(f"  {line}." for line in sizing.lines[1:]))
+    ir = lower(cfg, dc, cc.ref, cc.meas, cmd_names, cc.loop.tau, banner, note, shaper)
     files = render(ir)
-    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings, margins, req)
-    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), margins, req)
+    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings, margins, req,
+                                       sizing)
+    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), margins, req, sizing)
     # the verify section sized to this design where the config leaves it open (the C does
     # not depend on it; verify, wcet and report read the sized values)
     return replace(res, config=replace(cfg, verify=sized_to(res)))
+
+
+def shaper_sizing(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
+                  cmd_names: tuple[str, ...]) -> ShaperSizing | None:
+    """The reference shaper's limits for this build (None: ``reference_shaper: none``)."""
+    spec = cfg.codegen.reference_shaper
+    if not spec.enabled:
+        return None
+    lims = {n: (lo, hi) for n, lo, hi in cfg.codegen.limits}
+    limits = [lims.get(c) for c in cmd_names]
+    terms = None
+    sized = spec.mode == "auto" or any(r.auto for r in spec.refs)
+    u_idx, y_idx = plant_indices(d, cc)
+    try:   # given limits too: the build prints the bound they give
+        resp = step_responses(d.plant.matrices(), u_idx, y_idx, rounded(dc, cfg.codegen.dtype),
+                              len(cc.ref), cfg.discretization.computation_delay)
+        terms = loop_terms(resp, dc.sample_time)
+    except DesignError:
+        if sized:
+            raise
+    return size_shaper(spec, cc.ref, cmd_names, limits, terms)
 
 
 __all__ = ["BuildResult", "DesignError", "build", "check_sampling", "float64_variant",

@@ -135,8 +135,10 @@ class Checker:
             return  # every lane equal (the usual case): nothing to locate
         self._mark(k, same_bits(c_cmd, r_cmd), [f"command {n}" for n in ir.cmd_names],
                    c_cmd, r_cmd)
-        if ir.nx:
-            self._mark(k, same_bits(sc.x, sr.x), [f"x[{i}]" for i in range(ir.nx)], sc.x, sr.x)
+        if sc.x.shape[0]:
+            labels = [f"x[{i}]" for i in range(ir.nx)] + [
+                f"{w}[{q}] (shaper)" for w in ("sy", "sd") for q in range(ir.ns)]
+            self._mark(k, same_bits(sc.x, sr.x), labels, sc.x, sr.x)
         self._mark(k, same_bits(sc.cmd, sr.cmd), [f"cmd[{j}] (state)" for j in range(ir.nu)],
                    sc.cmd, sr.cmd)
         ints = np.vstack([sc.fault_count.astype(np.int64), sc.status.astype(np.int64)])

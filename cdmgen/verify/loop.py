@@ -4,8 +4,8 @@ The plant is evaluated in the fixed order of :mod:`cdmgen.verify.plant`, so that
 runs of :mod:`cdmgen.verify.batch` reproduce these scalar runs lane by lane, bit for bit.
 
 Each scenario is run once per controller with identical inputs; at every step the command
-bits, the controller state bits (x, cmd, fault_count, status) and the plant state bits are
-recorded, and the two runs are compared as bit patterns.
+bits, the controller state bits (x, cmd, the shaper's, fault_count, status) and the plant
+state bits are recorded, and the two runs are compared as bit patterns.
 """
 
 from __future__ import annotations
@@ -76,11 +76,11 @@ class RefController:
         return self.ref.reset(self.state, hold, ref, meas)
 
     def snapshot(self) -> tuple[int, ...]:
-        """State bits: x, cmd, fault_count, status."""
+        """State bits: x, cmd, the shaper's sy and sd (if any), fault_count, status."""
         d = self.ir.dtype
         s = self.state
-        return (*(bits(float(v), d) for v in s.x), *(bits(float(v), d) for v in s.cmd),
-                s.fault_count, s.status)
+        return (*(bits(float(v), d) for v in (*s.x, *s.cmd, *s.sy, *s.sd)), s.fault_count,
+                s.status)
 
 
 class CController:
@@ -123,9 +123,11 @@ class CController:
         """State bits read from the C struct."""
         d = self.ir.dtype
         s = self.s
+        ns = self.ir.ns
         return (*(bits(s.x[i], d) for i in range(self.ir.nx)),
-                *(bits(s.cmd[j], d) for j in range(self.ir.nu)), int(s.fault_count),
-                int(s.status))
+                *(bits(s.cmd[j], d) for j in range(self.ir.nu)),
+                *(bits(s.sy[k], d) for k in range(ns)), *(bits(s.sd[k], d) for k in range(ns)),
+                int(s.fault_count), int(s.status))
 
 
 @dataclass
@@ -161,6 +163,9 @@ class Scenario:
         (today's loop, bit for bit).
     env_lane : int
         The noise and gust stream of this run (lanes of one seed differ by it).
+    asks : float
+        The saturation scenario: the peak command its reference asks for without the
+        reference shaper and the limits, over the travel to the nearest limit (0: none).
     """
 
     name: str
@@ -175,6 +180,7 @@ class Scenario:
     note: str = ""
     env: LoopEnvironment | None = None
     env_lane: int = 0
+    asks: float = 0.0
 
     @property
     def steps(self) -> int:

@@ -64,7 +64,7 @@ def run_all(ctl: EmulatedController, runs: Iterable[Run], check: bool = True) ->
             ctl.emu.call(f"{ir.name}_init", [ctl.base])
         else:
             s = run.start
-            ctl.set_state(s.x, s.cmd, s.fault_count, s.status)
+            ctl.set_state(s.x, s.cmd, s.fault_count, s.status, s.sy, s.sd)
         last = [0.0] * ir.nu if run.start is None else list(run.start.cmd)
         codes = []
         for k, v in enumerate(run.inputs):

@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from .sup_inputs import _mode_vector, _t
 from .sup_target import SupRun, replay
@@ -56,7 +55,7 @@ def _raw_command(ref: SupervisorReference, st: SupState, m: int, v: Sequence[flo
                  ) -> list[Any]:
     """The active controller's own commands for inputs ``v`` (before the clamp), on a copy."""
     ms = st.modes[m]
-    probe = State(list(ms.x), list(ms.cmd), ms.fault_count, ms.status)
+    probe = ms.copy()
     r, y = ref.mode_inputs(m, [ref.real(a) for a in v])
     with np.errstate(all="ignore"):
         return ref.refs[m].step(probe, r, y)
