@@ -1,32 +1,39 @@
 """Sphinx configuration of the cdmgen manual (``make docs``: docs/_build/html).
 
-Two pages are generated here at every build, never edited or committed (docs/.gitignore):
+Pages generated here at every build, never edited or committed (docs/.gitignore):
 ``reference/configuration.md`` from the loader's key registry
-(:mod:`cdmgen.config.keydoc`), and ``reference/api.md``, which documents every name of
+(:mod:`cdmgen.config.keydoc`); ``reference/api.md``, which documents every name of
 ``cdmgen.__all__`` and the result types the API functions return (read from their return
-annotations), so a new public function appears without an edit here.
+annotations), so a new public function appears without an edit here; and the examples
+gallery, ``examples/`` (:mod:`cdmgen.report.gallery`: one page per ``examples/*.yaml`` with
+its key figures and figures, from its committed ``manifest.json``).
+
+The user guide (``guide/*.md``) is listed in reading order in index.md; the extension in
+``_ext/manual.py`` fits that list, and the links between guide pages, to the pages present.
 """
 
 from __future__ import annotations
 
 import ast
 import inspect
-import logging
 import re
+import sys
 from pathlib import Path
 
 import cdmgen
 import cdmgen.api
 from cdmgen.config import keydoc
+from cdmgen.report import gallery
 
 DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS / "_ext"))  # manual.py: the guide's toctree and links
 
 project = "cdmgen"
 author = "the cdmgen developers"
 copyright = "the cdmgen developers"  # noqa: A001
 release = version = cdmgen.__version__
 
-extensions = ["myst_parser", "sphinx.ext.autodoc", "numpydoc"]
+extensions = ["myst_parser", "sphinx.ext.autodoc", "numpydoc", "manual"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
 exclude_patterns = ["_build", "**/.ipynb_checkpoints"]
@@ -43,18 +50,6 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
 nitpicky = True
-
-
-class _EmptyGuide(logging.Filter):
-    """Drops the one warning that docs/guide/ has no page yet (Sphinx gives it no type that
-    ``suppress_warnings`` could name); with a page in it, the filter is not installed."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "'guide/*' didn't match any documents" not in record.getMessage()
-
-
-if not any((DOCS / "guide").glob("*.md")):
-    logging.getLogger("sphinx.sphinx.directives.other").addFilter(_EmptyGuide())
 
 
 # --------------------------------------------------------------------------- the API page
@@ -119,3 +114,4 @@ def _write(path: Path, text: str) -> None:
 
 keydoc.write(DOCS / "reference" / "configuration.md")
 _write(DOCS / "reference" / "api.md", api_page())
+gallery.write(DOCS.parent, DOCS / "examples")

@@ -244,11 +244,12 @@ def test_several_loops_closed_loop_system() -> None:
     assert g[list(cl.output_labels).index("v"), 0] == pytest.approx(1.0, rel=1e-6)
 
 
-def test_readme_python_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    text = (ROOT / "README.md").read_text()
-    m = re.search(r"## The Python API\n.*?```python\n(.*?)```", text, re.S)
-    assert m, "README has no Python API example"
+def test_the_manuals_python_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                         ) -> None:
+    page = ROOT / "docs" / "guide" / "python_api.md"
+    m = re.search(r"# The Python API\n.*?```python\n(.*?)```", page.read_text(), re.S)
+    assert m, "docs/guide/python_api.md has no Python API example"
     monkeypatch.chdir(tmp_path)
     ns: dict[str, object] = {}
-    exec(compile(m.group(1), "README.md", "exec"), ns)
+    exec(compile(m.group(1), str(page), "exec"), ns)
     assert (tmp_path / "out" / "servo" / "servo.c").exists()

@@ -346,10 +346,12 @@ def test_the_batched_study_refuses_a_moving_feedthrough() -> None:
         nominal_outputs(a, b, c, d, c0, d0)
 
 
-def test_the_readme_parameters_example_is_valid() -> None:
-    """README, Plant parameters: its YAML is a valid plant with the documented perturbations."""
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    section = text[text.index("### Plant parameters, expressions and units"):]
+def test_the_manuals_parameters_example_is_valid() -> None:
+    """The manual's plant parameters: its YAML is a valid plant with the documented
+    perturbations (docs/guide/configuration.md)."""
+    text = (Path(__file__).resolve().parent.parent / "docs" / "guide" /
+            "configuration.md").read_text()
+    section = text[text.index("## Plant parameters, expressions and units"):]
     block = section[section.index("```yaml\n") + 8:section.index("```\n", 10)]
     cfg = loads_config(block + "design: {controller: {ac_degree: 1, ac_fixed_factor: [1, 0], "
                        "bc_degree: 2}, gammas: [2.5, 2, 2], tau: 2}\n")
