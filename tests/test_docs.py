@@ -41,19 +41,38 @@ README = ROOT / "README.md"
 PAGES = [*sorted(GUIDE.glob("*.md")), README]
 BIN = Path(sys.executable).parent
 
-#: commands the suite does not run, each with why and where what it documents is tested
-SKIP: dict[str, str] = {
-    "cdmgen wcet examples/r50_hover_lon.yaml":
+#: commands the suite does not run: (page, command) -> why, and where what the command
+#: documents is tested. A command matches its entry when it is the entry or starts with it
+#: and a space. An entry may name a guide page that index.md lists but that other work is
+#: still writing: it is checked against that page once the page is here.
+SKIP: dict[tuple[str, str], str] = {
+    ("wcet.md", "cdmgen wcet examples/r50_hover_lon.yaml"):
         "about a minute under the emulator; tests/test_wcet.py measures the same example",
-    "cdmgen pil examples/r50_mission.yaml":
+    ("supervisor.md", "cdmgen pil examples/r50_mission.yaml"):
         "the whole mission on QEMU (minutes); tests/test_supervisor_wcet_pil.py flies it",
-    "cdmgen verify examples/r50_mission.yaml":
+    ("supervisor.md", "cdmgen verify examples/r50_mission.yaml"):
         "about a minute (the mission and every mode's scenarios); tests/test_supervisor.py",
-    "cdmgen verify examples/r50_hover_full.yaml":
+    ("vehicle.md", "cdmgen verify examples/r50_hover_full.yaml"):
         "about 30 s of scenarios on 8 corners; tests/test_vehicle.py and "
         "tests/test_build_verify.py verify the four-axis example",
+    ("tune.md", "cdmgen tune examples/r50_hover_full.yaml"):
+        "a search of minutes over the four loops (and a synopsis with [options]); "
+        "tests/test_tune*.py run the tuner",
+    ("report.md", "cdmgen report examples/r50_hover_full.yaml"):
+        "the four-axis report with its LQR, Monte Carlo and faults (a minute or more); "
+        "tests/test_report*.py build reports",
+    ("report.md", "chromium --headless"):
+        "reads a report the page's earlier block writes; tests/test_report_browser.py "
+        "drives the same browser",
 }
 
+
+def skip_reason(page: Path, cmd: str) -> str | None:
+    """Why the suite does not run this documented command, or None when it runs it."""
+    for (name, prefix), why in SKIP.items():
+        if page.name == name and (cmd == prefix or cmd.startswith(prefix + " ")):
+            return why
+    return None
 
 # --------------------------------------------------------------------------- the blocks
 
@@ -209,7 +228,7 @@ CONSOLE = all_blocks("console")
 def test_console_block_runs_as_documented(block: Block, workdir: Path) -> None:
     cmds = commands(block)
     assert cmds, f"{block.id}: an empty console block"
-    skipped = [SKIP[c.cmd] for c in cmds if c.cmd in SKIP]
+    skipped = [w for c in cmds if (w := skip_reason(block.page, c.cmd)) is not None]
     if skipped:
         pytest.skip(f"{block.id}: {skipped[0]}")
     for c in cmds:
@@ -220,9 +239,17 @@ def test_console_block_runs_as_documented(block: Block, workdir: Path) -> None:
 
 
 def test_every_skip_names_a_documented_command() -> None:
-    documented = {c.cmd for b in CONSOLE for c in commands(b)}
-    stale = sorted(set(SKIP) - documented)
-    assert not stale, f"SKIP entries no page documents any more: {stale}"
+    """A SKIP entry names a command its page documents, or a page still being written."""
+    pending = set(_listed())
+    for (name, prefix), _ in SKIP.items():
+        page = README if name == README.name else GUIDE / name
+        if not page.exists():
+            assert page.stem in pending, (
+                f"SKIP names {name}, which is neither a page nor one index.md lists")
+            continue
+        cmds = [c.cmd for b in blocks(page) if b.lang == "console" for c in commands(b)]
+        assert any(c == prefix or c.startswith(prefix + " ") for c in cmds), (
+            f"SKIP entry ({name!r}, {prefix!r}): {name} documents no such command any more")
 
 
 PY_PAGES = sorted({b.page for b in all_blocks("python")})
