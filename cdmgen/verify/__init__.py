@@ -21,6 +21,8 @@ from ..build import BuildResult, plant_indices
 from ..codegen.discretize import sampled_data_check
 from ..codegen.lower import rounded
 from ..codegen.sizing import linear_run, nominal_inputs
+from ..design.margins import VehicleMargins
+from ..design.requirements import Outcome
 from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
@@ -119,6 +121,8 @@ class VerifyResult:
     coupled: CoupledCheck | None = None
     tolerance: Tolerance | None = None
     environment: dict[str, Any] | None = None   # the plant side's servos, sensors, gusts
+    margins: VehicleMargins | None = None      # the sampled-data loop's, with its corners
+    requirements: Outcome | None = None        # checked on them: an unmet one fails verify
 
     @property
     def ok(self) -> bool:
@@ -128,7 +132,8 @@ class VerifyResult:
                 and all(s.figures.get("commands_finite", 1.0) for s in self.scenarios)
                 and all(s.figures.get("reset_jump", 0.0) == 0.0
                         or not s.figures.get("reset_exact_possible", 1.0)
-                        for s in self.scenarios))
+                        for s in self.scenarios)
+                and (self.requirements is None or self.requirements.met))
 
     @property
     def passed(self) -> bool:
@@ -145,7 +150,9 @@ class VerifyResult:
         Keys: ``passed``, ``name``, ``dtype``, ``source``, ``selftest``, ``scenarios`` (a
         list of {name, steps, bit_exact, first_mismatch, figures, failure, expected}),
         ``oracle``, ``tolerance``, ``jitter``, ``coupled``, ``environment`` (``actuators``,
-        ``sensors``, ``turbulence``; null without them) and ``notes``.
+        ``sensors``, ``turbulence``; null without them), ``margins`` (the sampled-data loop's,
+        as ``manifest.json``'s ``sampled_data.margins``), ``requirements`` (their outcome)
+        and ``notes``.
         """
         o = self.oracle
         c = self.coupled
@@ -170,6 +177,8 @@ class VerifyResult:
                 "least_damping": _jnum(c.least_damping),
                 "spectral_radius": _jnum(c.spectral_radius), "corners": c.corners},
             "environment": self.environment,
+            "margins": None if self.margins is None else self.margins.to_json(),
+            "requirements": None if self.requirements is None else self.requirements.to_json(),
             "notes": list(self.notes),
         }
 
@@ -367,7 +376,8 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
                         res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
-                        loop_tolerance(res), None if env is None else env.labels)
+                        loop_tolerance(res), None if env is None else env.labels,
+                        res.margins, res.requirements)
 
 
 def loop_tolerance(res: BuildResult) -> Tolerance:
@@ -528,9 +538,15 @@ def format_report(vr: VerifyResult) -> str:
         lines += format_coupled(vr.coupled)
     if vr.tolerance is not None:
         lines.append("  " + vr.tolerance.text())
+    if vr.margins is not None:
+        lines += vr.margins.lines()
+    if vr.requirements is not None:
+        lines += vr.requirements.table()
     for n in vr.notes:
         lines.append(f"  note: {n}")
     why = [f"{s.name}: {s.failure}" for s in vr.scenarios if s.failure]
+    if vr.requirements is not None:
+        why += vr.requirements.warnings()
     if vr.oracle.skipped:
         why.append("the python-control oracle could not run")
     for line in why:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..design.requirements import Outcome
 from .mission_rate import RateFigures
 
 
@@ -93,13 +94,15 @@ class MissionResult:
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
     environment: dict[str, Any] | None = None
+    requirements: tuple[tuple[str, Outcome], ...] = ()   # per mode, its sampled-data loop's
 
     @property
     def passed(self) -> bool:
-        """True when every check passed."""
+        """True when every check passed (every mode's requirements met too)."""
         return (self.selftest == 0 and self.bit_exact and not self.failures
                 and all(s.bit_exact for s in self.mode_scenarios)
-                and bool(self.mode_scenarios))
+                and bool(self.mode_scenarios)
+                and all(o.met for _m, o in self.requirements))
 
     @property
     def ok(self) -> bool:
@@ -118,7 +121,7 @@ class MissionResult:
         ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
         ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
         ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
-        mission flight and the mode scenarios).
+        mission flight and the mode scenarios); ``requirements`` is each mode's outcome.
         """
         env = self.environment or {}
 
@@ -154,6 +157,7 @@ class MissionResult:
                 "turbulence": env.get("turbulence"),
                 "environment_in": ["mission flight", "mode scenarios"] if env else [],
             },
+            "requirements": {m: o.to_json() for m, o in self.requirements},
             "notes": list(self.notes),
         }
 
@@ -194,6 +198,9 @@ def format_mission(r: MissionResult) -> str:
     for ms in r.mode_scenarios:
         lines.append(f"  mode {ms.mode:<10} {ms.name:<26} {ms.steps:>6} steps  bit-exact "
                      f"{'yes' if ms.bit_exact else 'NO: ' + ms.first_mismatch}")
+    for mode, outcome in r.requirements:
+        lines += [f"  mode {mode}: {x.strip()}" if i == 0 else x
+                  for i, x in enumerate(outcome.table())]
     for note in r.notes:
         lines.append(f"  note: {note}")
     for fl in r.failures:
