@@ -436,6 +436,10 @@ def test_gallery_page_shows_the_manifests_figures(tmp_path: Path) -> None:
     assert m["ir_sha256"][:16] in text
     assert f"{m['sampled_data']['spectral_radius']:.6g}" in text
     assert f"{m['design']['margins']['phase_margin_deg']:.1f} deg" in text
+    d_lon = m["design"]["margins"]["inputs"]["d_lon"]
+    assert (f"| `d_lon` | {d_lon['gain_db'][0]:.3g} .. +inf dB | {d_lon['phase_deg']:.3g} deg |"
+            in text)
+    assert "No requirement in force" in text
     figs = re.findall(r"```\{figure\} f/(\S+)", text)
     assert sorted(figs) == sorted(j.path.name for j in jobs) and len(figs) == 2
     gallery.draw(next(j for j in jobs if j.kind == "diagram"))
@@ -457,3 +461,31 @@ def test_gallery_page_of_a_supervisor_shows_its_modes(tmp_path: Path) -> None:
         assert f"`{tr['guard']}`" in text
     # hover and hover_q share three loops, and so their figures
     assert len({j.path for j in jobs}) < len(re.findall(r"```\{figure\}", text))
+
+
+def test_gallery_margins_and_requirements_are_the_manifests() -> None:
+    """The four-axis page: a row per command and the multi-loop disk margin, nominal and
+    worst corner, from the manifest; a requirement missed is named with its shortfall."""
+    from cdmgen.report import gallery
+
+    m = json.loads((ROOT / "generated" / "r50_hover_full" / "manifest.json").read_text())
+    mg = m["design"]["margins"]
+    rows = gallery.margins_table(m["design"])
+    assert len(rows) == 2 + len(m["signals"]["cmd"]) + 1
+    for name in m["signals"]["cmd"]:
+        row = next(r for r in rows if r.startswith(f"| `{name}` |"))
+        assert f"{mg['inputs'][name]['delay_s']:.3g} s" in row
+        assert f"{mg['corners']['inputs'][name]['delay_s']:.3g} s" in row
+    assert f"{mg['multiloop_disk_alpha']:.3g} (" in rows[-1]
+    assert f"{mg['corners']['multiloop_disk_alpha']:.3g} (" in rows[-1]
+    req = m["requirements"]
+    n = len(req["results"])
+    assert gallery.requirements_lines(req)[0].endswith(f"every one met ({n} checks, 0 missed).")
+    missed = json.loads(json.dumps(req))
+    missed["met"] = False
+    missed["results"][0]["met"] = False
+    r0 = missed["results"][0]
+    lines = gallery.requirements_lines(missed)
+    assert "NOT met" in lines[0] and f"{n} checks, 1 missed" in lines[0]
+    assert lines[1].startswith(f"- missed: `{r0['key']}` at `{r0['where']}`")
+    assert lines[1].endswith(f"short by {r0['by']:.3g}")

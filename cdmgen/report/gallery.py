@@ -45,6 +45,7 @@ from ..codegen.discretize import zoh_plant
 from ..codegen.sizing import round_down, round_up
 from ..config import load_config
 from ..config.core import Config
+from ..design.margins import disk_gain_db, disk_phase_deg
 from ..plant import build as build_plant
 
 Array = NDArray[np.float64]
@@ -165,6 +166,77 @@ def loops_table(design: Json) -> list[str]:
                              f"[{', '.join(ss.get('states', []))}]") if ss else "-")
         out.append(_row(cells))
     return out
+
+
+def _interval_db(lo: float | None, hi: float | None) -> str:
+    return (f"{'-inf' if lo is None else _g(lo)} .. "
+            f"{'+inf' if hi is None else '+' + _g(hi)} dB")
+
+
+def _disk(alpha: float | None) -> str:
+    if alpha is None:
+        return "-"
+    g = disk_gain_db(alpha)
+    gain = "inf" if g is None else _g(g)
+    return f"{_g(alpha)} (+/-{gain} dB, +/-{_g(disk_phase_deg(alpha))} deg)"
+
+
+def _seconds(x: float | None) -> str:
+    return "unbounded" if x is None else f"{_g(x)} s"
+
+
+def _degrees(x: float | None) -> str:
+    return "unbounded" if x is None else f"{_g(x)} deg"
+
+
+def margins_table(design: Json) -> list[str]:
+    """Markdown table: the finished vehicle's margins at every plant input, nominal and worst.
+
+    From the design record's ``margins`` (every other loop closed, the continuous loop): per
+    command the stable gain interval, the phase and delay margins and the balanced disk
+    margin, then the same on the worst perturbation corner, and a row for the multi-loop
+    input disk margin (all inputs at once). Empty when the record has no margins.
+    """
+    mg = design.get("margins") or {}
+    inputs = mg.get("inputs") or {}
+    if not inputs:
+        return []
+    worst = mg.get("corners") or {}
+    n = worst.get("count", 0)
+    head = ["break", "gain interval", "phase", "delay", "disk margin",
+            f"worst of {n} corners: gain interval", "phase", "delay", "disk margin"]
+    out = [_row(head), _row(["---"] * len(head))]
+    for name, b in inputs.items():
+        w = (worst.get("inputs") or {}).get(name)
+        cells = [f"`{name}`", _interval_db(*b["gain_db"]), _degrees(b["phase_deg"]),
+                 _seconds(b["delay_s"]), _disk(b["disk_alpha"])]
+        cells += ([_interval_db(*w["gain_db"]), _degrees(w["phase_deg"]),
+                   _seconds(w["delay_s"]), _disk(w["disk_alpha"])] if w else ["-"] * 4)
+        out.append(_row(cells))
+    if len(inputs) > 1:
+        out.append(_row(["all inputs at once", "", "", "", _disk(mg.get("multiloop_disk_alpha")),
+                         "", "", "", _disk(worst.get("multiloop_disk_alpha")) if n else "-"]))
+    return out
+
+
+def requirements_lines(req: Json | None) -> list[str]:
+    """The requirements' outcome in words: met or not, and each one missed by how much."""
+    if not req:
+        return []
+    results = req.get("results") or []
+    if not req.get("requirements") and not results:
+        return ["No requirement in force for this design ([the margins page]"
+                "(../guide/margins.md) says when the defaults apply)."]
+    bad = [r for r in results if not r.get("met")]
+    where = f" on the {req['loop']} loop" if req.get("loop") else ""
+    head = (f"Requirements{where}: {'every one met' if req.get('met') else 'NOT met'} "
+            f"({len(results)} checks, {len(bad)} missed).")
+    lines = [head]
+    for r in bad:
+        lines.append(f"- missed: `{r['key']}` at `{r['where']}` ({r['scope']}"
+                     + (f", {r['corner']}" if r.get("corner") else "")
+                     + f"): {r['figure']} against {r['value']}, short by {_g(r.get('by'))}")
+    return lines
 
 
 def figures_table(name: str, m: Json, cfg: Config) -> list[str]:
@@ -431,18 +503,20 @@ class Controller:
     discrete: Json
     signals: Json
     sampled: Json
+    requirements: Json | None = None
 
 
 def _controllers(cfg: Config, m: Json) -> list[Controller]:
     if cfg.supervisor is None:
         return [Controller("", cfg, m["design"], m["discrete"], m["signals"],
-                           m["sampled_data"])]
+                           m["sampled_data"], m.get("requirements"))]
     out = []
     designs = m.get("design") or {}
     for mode in cfg.supervisor.modes:
         mc = m["mode_controllers"][mode.name]
         out.append(Controller(mode.name, mode.config, designs.get(mode.name, {}),
-                              mc["discrete"], mc["signals"], mc["sampled_data"]))
+                              mc["discrete"], mc["signals"], mc["sampled_data"],
+                              mc.get("requirements")))
     return out
 
 
@@ -532,6 +606,14 @@ def page(name: str, yaml_path: Path, manifest_path: Path, fig_dir: Path,
         loops = loop_records(ctl.design) if ctl.design else []
         if loops:
             lines += [f"## The loops{what}", "", *loops_table(ctl.design), ""]
+        table = margins_table(ctl.design) if ctl.design else []
+        if table or ctl.requirements:
+            lines += [f"## Margins of the finished vehicle{what}", "",
+                      "Each command's loop broken with every other loop closed (the "
+                      "continuous loop of the design record; verify prints the sampled-data "
+                      "loop's), nominal and on the worst perturbation corner "
+                      "([the margins page](../guide/margins.md)).", "", *table, "",
+                      *requirements_lines(ctl.requirements), ""]
         for k, d in enumerate(loops):
             title = "Coefficient diagram"
             if len(loops) > 1:
