@@ -41,6 +41,7 @@ from .keys import allowed
 from .requirements import RequirementsSpec, parse_requirements
 from .schema import Node, check_c_identifier
 from .supervisor import SupervisorSpec, parse_supervisor
+from .tune import TuneSpec, parse_tune
 from .yamlsrc import Source, load, loads
 
 Poly = tuple[float, ...]
@@ -203,6 +204,8 @@ class Config:
         then ``plant`` and ``design`` are those of the initial mode.
     requirements : RequirementsSpec
         The margins and damping the finished vehicle must keep (``requirements``).
+    tune : TuneSpec or None
+        The bounds ``cdmgen tune`` works within (:mod:`cdmgen.config.tune`).
     """
 
     name: str
@@ -219,6 +222,7 @@ class Config:
                            repr=False)
     supervisor: SupervisorSpec[Config] | None = None
     requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
+    tune: TuneSpec | None = None
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -264,6 +268,10 @@ def parse(src: Source) -> Config:
         if not root.has("supervisor"):
             raise root.req("conditions").error("flight conditions need a 'supervisor' "
                                                "section that binds them to modes")
+        if root.has("tune"):
+            raise root.req("tune").error("cdmgen tune takes a single-controller config (tune "
+                                         "each condition's own config, then copy its loops "
+                                         "into the conditions)")
         sup = parse_supervisor(src, root, name, parse)
         first = sup.modes[sup.mode_index(sup.initial)].config
         return replace(first, name=name, supervisor=sup, source=src)
@@ -282,7 +290,8 @@ def parse(src: Source) -> Config:
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
                   target=parse_target(root.child("target")), report=report, source=src,
-                  requirements=parse_requirements(root.child("requirements")))
+                  requirements=parse_requirements(root.child("requirements")),
+                  tune=parse_tune(root.child("tune")))
 
 
 def parameter_names(plant: PlantSpec) -> tuple[str, ...]:

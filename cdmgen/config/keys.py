@@ -273,6 +273,16 @@ KEYS: tuple[Key, ...] = (
     Key("supervisor.transitions[].guard.signal", "C identifier", "-", "-", "With above or below: the measurement, or the reference (<output>_ref), compared."),
     Key("supervisor.transitions[].priority", "integer 0 to 255", "0", "-", "Among the transitions out of one mode the lower number is taken first (ties: the order of the list)."),
     Key("supervisor.transitions[].to", "a mode's name", _REQ, "-", "The mode it enters."),
+    # ------------------------------------------------------------------ tune
+    Key("tune", "mapping", "none (every CDM loop's gammas and tau tuned within the default bounds)", "-", "What cdmgen tune may change, and within which bounds (docs/guide/tune.md); design, build and verify do not read it. Not in a supervisor config."),
+    Key("tune.loops", "mapping {input: bounds}", _NONE, "-", "Bounds per loop, by the plant input the loop drives."),
+    Key("tune.loops.<input>", "mapping", "-", "-", "One loop's bounds (the input must be a loop's)."),
+    Key("tune.loops.<input>.ac_degree", "[lowest, highest], integers 0 to 8", "the configured degree only", "-", "The free degrees of Ac the tuner may choose."),
+    Key("tune.loops.<input>.bc_degree", "list of [lowest, highest] integers 0 to 8, one per measured output", "the configured degrees only", "-", "The free degrees of each Bc row the tuner may choose (proper controllers only)."),
+    Key("tune.loops.<input>.fixed", "mapping {coefficient: [low, high]}", "none (pinned values stay)", "-", "Pinned design.fixed coefficients the tuner may move, each within its bounds."),
+    Key("tune.loops.<input>.gammas", "[low, high], numbers > 0, at most 1000", "[1.2, 8]", "1", "The bounds of every stability index of the loop."),
+    Key("tune.loops.<input>.hold", "boolean", "false", "-", "Keep the loop exactly as configured (it takes no bounds then)."),
+    Key("tune.loops.<input>.tau", "[low, high], numbers > 0", "the configured tau / 5 .. * 5", "s", "The bounds of the loop's equivalent time constant."),
 )
 
 
