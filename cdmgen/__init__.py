@@ -16,7 +16,8 @@ The public API is what this package names (python-control style)::
 :func:`trim`, :func:`tune` and the
 :class:`Design` and :class:`Build` they return; :class:`ConfigError` (bad input) and
 :class:`CheckFailed` (a check failed). Nothing else is promised. The command line
-(``cdmgen --help``) is a thin layer over the same functions; README.md documents both.
+(``cdmgen --help``) is a thin layer over the same functions; the manual (docs/, ``make
+docs``) documents both.
 """
 
 import sys

@@ -10,7 +10,7 @@
 # the less the omission weighs; at 15 ft/s the added terms (15 ft/s per rad/s of pitch or yaw
 # rate) are already of the size of the heave and yaw loops' own terms.
 # With identified derivatives, set them all under plant.parameters (every one of the model's
-# names, see README "Forward flight") and the trim under plant.trim.
+# names, see docs/guide/vehicle.md, "Forward flight") and the trim under plant.trim.
 #
 # The per-axis subsystems below contain neither term (w' += u0 q couples the pitch rate into
 # heave, v' -= u0 r the yaw rate into the lateral axis), so the hover loops would design the
@@ -84,7 +84,7 @@ verify:
   # the hovering R-50 is open-loop unstable: 20 s of full travel stuck is not recoverable
   # (verify prints the longest stuck time that is). And a reference step that holds a cyclic
   # at its limit for 24 s loses the coupled vehicle too: no amplitude of verify's search
-  # saturates and recovers (a limitation of the four-axis loop, README "What limits it")
+  # saturates and recovers (a limitation of the four-axis loop, docs/guide/vehicle.md)
   expected: {stuck: diverges, saturation: diverges}
   # simulated bit for bit on the corners of the three derivatives the worst corner moves most
   perturbations: {Lv: 0.3, Yv: 0.3}

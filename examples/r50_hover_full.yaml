@@ -92,7 +92,7 @@ verify:
   # the hovering R-50 is open-loop unstable: 20 s of full travel stuck is not recoverable
   # (verify prints the longest stuck time that is). And a reference step that holds a cyclic
   # at its limit for 24 s loses the coupled vehicle too: no amplitude of verify's search
-  # saturates and recovers (a limitation of the four-axis loop, README "What limits it")
+  # saturates and recovers (a limitation of the four-axis loop, docs/guide/vehicle.md)
   expected: {stuck: diverges, saturation: diverges}
   # simulated bit for bit on the corners of the three derivatives the worst corner moves most
   perturbations: {Mu: 0.3, Lv: 0.3, Yv: 0.3}

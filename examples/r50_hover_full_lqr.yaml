@@ -54,7 +54,7 @@ verify:
   # the hovering R-50 is open-loop unstable: 20 s of full travel stuck is not recoverable
   # (verify prints the longest stuck time that is). And a reference step that holds a cyclic
   # at its limit for 24 s loses the coupled vehicle too: no amplitude of verify's search
-  # saturates and recovers (a limitation of the four-axis loop, README "What limits it")
+  # saturates and recovers (a limitation of the four-axis loop, docs/guide/vehicle.md)
   expected: {stuck: diverges, saturation: diverges}
   perturbations: {Lv: 0.3, Yv: 0.3}
   coupled_perturbations: {Xu: 0.3, Xa: 0.3, Mu: 0.3, Lv: 0.3, Yv: 0.3, Nr: 0.3}

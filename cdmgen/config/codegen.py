@@ -1,6 +1,7 @@
 """Configuration sections after the design: realize, discretization, codegen, verify, target.
 
-Each section is optional and has documented defaults; see README.md ("Configuration").
+Each section is optional and has documented defaults; see the manual's
+configuration page (docs/guide/configuration.md) and reference (``make docs``).
 """
 
 from __future__ import annotations

@@ -440,7 +440,7 @@ class Design:
         return dict(self.named_gains)
 
     def to_json(self) -> dict[str, Any]:
-        """The ``cdmgen design --json`` object (see the README's contract)."""
+        """The ``cdmgen design --json`` object (its contract: docs/guide/design_notes.md)."""
         a = self.analysis
         c = self.controller
         out: dict[str, Any] = {

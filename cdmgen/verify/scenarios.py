@@ -1,6 +1,6 @@
 """The verify scenarios, built from a config and its build.
 
-Definitions (also in README.md):
+Definitions (also in the manual, docs/guide/verification.md):
 
 - *unit doublet*: the reference is +A on [start, start + width), -A on
   [start + width, start + 2 width), 0 otherwise (``verify.doublet``; A = 1, start 2 s,
