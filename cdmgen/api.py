@@ -543,7 +543,7 @@ def tune(config: Any, *, seed: int = 1, max_evals: int | None = None, workers: i
         The search's seed: the same seed and budget give the same tuned text.
     max_evals : int, optional
         The budget, in candidate evaluations (default
-        :data:`cdmgen.tune.run.DEFAULT_EVALS`).
+        ``cdmgen.tune.run.DEFAULT_EVALS``, 1500).
     workers : int
         Processes that evaluate candidates (the answer does not depend on it).
     progress : bool
