@@ -3,7 +3,8 @@
 - every ```console block of docs/guide/*.md and README.md runs: its ``$ `` lines as commands
   (in a temporary copy of examples/, generated/ and tests/cases/, the venv's ``cdmgen`` on
   the path), the lines after a command its expected output, matched as doctest matches
-  (:func:`output_matches`); a command too slow for the suite is in SKIP with its reason;
+  (:func:`output_matches`); a command too slow for the suite is in SKIP with its reason
+  (and runs under CDMGEN_LONG_TESTS);
 - every ```python block runs, a page's blocks in order in one namespace, in such a copy;
 - every ```yaml block parses, and a complete configuration (no ``...``) loads;
 - every guide page is listed in docs/index.md and starts with a ``# Title``; README.md has at
@@ -32,7 +33,7 @@ import pytest
 from cdmgen.config.core import loads_config
 from cdmgen.config.yamlsrc import loads as yaml_loads
 
-from .conftest import ROOT
+from .conftest import LONG, ROOT
 
 pytestmark = pytest.mark.xdist_group("docs")
 
@@ -44,7 +45,9 @@ BIN = Path(sys.executable).parent
 #: commands the suite does not run: (page, command) -> why, and where what the command
 #: documents is tested. A command matches its entry when it is the entry or starts with it
 #: and a space. An entry may name a guide page that index.md lists but that other work is
-#: still writing: it is checked against that page once the page is here.
+#: still writing: it is checked against that page once the page is here. With
+#: CDMGEN_LONG_TESTS=1 (make test-long) these commands run too: no documented output is
+#: left unchecked by every run of the suite.
 SKIP: dict[tuple[str, str], str] = {
     ("wcet.md", "cdmgen wcet examples/r50_hover_lon.yaml"):
         "about a minute under the emulator; tests/test_wcet.py measures the same example",
@@ -229,7 +232,7 @@ def test_console_block_runs_as_documented(block: Block, workdir: Path) -> None:
     cmds = commands(block)
     assert cmds, f"{block.id}: an empty console block"
     skipped = [w for c in cmds if (w := skip_reason(block.page, c.cmd)) is not None]
-    if skipped:
+    if skipped and not LONG:
         pytest.skip(f"{block.id}: {skipped[0]}")
     for c in cmds:
         code, out = _run(c.cmd, workdir)
