@@ -269,8 +269,10 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     if isinstance(rep, MissionReport):  # a supervisor: the mission, per mode and phase
         rep.write(out, force=args.force)
-        sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n"
-                         f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
+        sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n")
+        for vd in rep.panel:
+            sys.stdout.write(f"  verdict {vd.design}: {vd.headline}\n")
+        sys.stdout.write(f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
         from .report.mission import c_bit_exact as mission_bit_exact
 
         if not mission_bit_exact(rep):
@@ -282,7 +284,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     pngs = sorted(n for n in rep.files if n.endswith(".png"))
     sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and "
                      f"{len(pngs)} figures\n")
-    for key in ("best", "pitch_rate", "c_loop"):   # pitch_rate: only a theta/q comparison
+    for vd in rep.panel:
+        sys.stdout.write(f"  verdict {vd.design}: {vd.headline}\n")
+    # best: only with two or more designs; pitch_rate: only a theta/q comparison
+    for key in ("best", "pitch_rate", "c_loop"):
         if key in rep.verdicts:
             sys.stdout.write(f"  {rep.verdicts[key]}\n")
     if not c_bit_exact(rep):

@@ -139,3 +139,7 @@ tune:
   loops:
     d_lon: {ac_degree: [1, 2], bc_degree: [[1, 1], [2, 3]]}
     d_lat: {ac_degree: [2, 2], bc_degree: [[1, 1], [2, 3]]}
+report:
+  # the LQR + Kalman design on the same coupled plant, shown beside it by `cdmgen report`
+  # (paths relative to this file; --no-compare leaves it out)
+  compare: [r50_hover_full_lqr.yaml]

@@ -217,7 +217,8 @@ class ReportSpec:
     Attributes
     ----------
     compare : tuple of str
-        Other configurations shown side by side (paths relative to this config's file).
+        Designs on the same plant shown beside this one (paths relative to this config's
+        file; ``cdmgen report --no-compare`` leaves them out).
     perturbations : tuple of (str, float) or None
         Relative perturbations of named plant parameters for the robustness study
         (default: ``verify.perturbations``).
