@@ -97,15 +97,18 @@ def hover_full() -> tuple:
 def test_servo_tolerance_within_15_percent_of_an_independent_loop(hover_full: tuple) -> None:
     res, args, man = hover_full
     tol = tolerance(*args, res.config.discretization.computation_delay)
-    # the independent boundary, by bisection on its own loop
-    lo, hi = 1.0, 1000.0
-    assert independent_servo_radius(man, hi) < 1.0 and independent_servo_radius(man, lo) > 1
+    # the independent boundary on its own loop: the first unstable bandwidth coming down from
+    # fast servos (a log grid, then bisection). Stability is not monotone in the bandwidth:
+    # the re-designed r50_hover_full is unstable at 7-10.9 rad/s and stable again at 5-7
+    # rad/s, so a bisection over [1, 1000] alone may land on the lower window's edge.
+    grid = np.geomspace(1000.0, 1.0, 142)          # 5 % steps
+    assert independent_servo_radius(man, grid[0]) < 1.0
+    k = next(i for i, wn in enumerate(grid) if independent_servo_radius(man, wn) >= 1.0)
+    lo, hi = grid[k], grid[k - 1]
     while hi / lo > 1.001:
         mid = np.sqrt(lo * hi)
         lo, hi = (lo, mid) if independent_servo_radius(man, mid) < 1.0 else (mid, hi)
     assert tol.servo_bandwidth_rad_s == pytest.approx(hi, rel=0.15)
-    # the issue measured 29.5 rad/s on this example
-    assert tol.servo_bandwidth_rad_s == pytest.approx(29.5, rel=0.15)
     assert independent_servo_radius(man, 1.2 * tol.servo_bandwidth_rad_s) < 1.0
     assert independent_servo_radius(man, 0.8 * tol.servo_bandwidth_rad_s) > 1.0
 

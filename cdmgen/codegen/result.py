@@ -20,6 +20,7 @@ from .discretize import DiscreteController, SampledDataCheck, dc_gains
 from .ir import ControllerIR
 from .lower import lower, rounded
 from .realize import ContinuousController
+from .shaper import ShaperSizing
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ class BuildResult:
         The sampled-data loop's margins, nominal and on the perturbation corners.
     requirements : Outcome or None
         The ``requirements`` checked on them (``cdmgen verify`` fails on an unmet one).
+    shaper : ShaperSizing or None
+        The reference shaper's limits and why (None: no shaper configured).
     """
 
     config: Config
@@ -60,6 +63,7 @@ class BuildResult:
     warnings: tuple[str, ...]
     margins: VehicleMargins | None = None
     requirements: Outcome | None = None
+    shaper: ShaperSizing | None = None
 
     def dc_gains(self) -> list[tuple[str, float]]:
         """Steady-state gain of each tracked output per unit of its reference.
@@ -107,9 +111,18 @@ def tracked_dc_gains(d: Design, cc: ContinuousController, dc: DiscreteController
     return out
 
 
-def float64_variant(res: BuildResult) -> ControllerIR:
-    """The same controller lowered in float64 (for the python-control oracle)."""
+def float64_variant(res: BuildResult, shaper: bool = True) -> ControllerIR:
+    """The same controller lowered in float64 (for the python-control oracle and the probes).
+
+    Parameters
+    ----------
+    res : BuildResult
+        The build.
+    shaper : bool
+        Keep its reference shaper (False: the controller without it, as designed).
+    """
     cfg = res.config
     cfg64 = replace(cfg, codegen=replace(cfg.codegen, dtype="float64"))
+    sh = res.shaper.ir("float64", res.ir.sample_time) if shaper and res.shaper else None
     return lower(cfg64, res.discrete, res.ir.ref_names, res.ir.meas_names, res.ir.cmd_names,
-                 res.controller.loop.tau)
+                 res.controller.loop.tau, shaper=sh)

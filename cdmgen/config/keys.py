@@ -174,6 +174,11 @@ KEYS: tuple[Key, ...] = (
     Key("codegen.dtype", "one of: float32 | float64", "float32", "-", "The C type of every number (name_real_t)."),
     Key("codegen.limits", "mapping {command: [low, high]}", "none (unlimited)", "units of the command", "Limits of each command (low below high, magnitudes below 1e30)."),
     Key("codegen.nan_policy", "one of: hold | none", "hold", "-", "hold: on a non-finite input keep the state and the last command and raise a status flag; none."),
+    Key("codegen.reference_shaper", "none | auto | mapping {reference: auto | {rate, accel, magnitude}}", "none", "-", "The generated reference shaper (docs/guide/shaper.md): auto shapes every reference that moves a limited command, sized from the limits and the sampled-data loop; a mapping names the shaped references."),
+    Key("codegen.reference_shaper.<reference>", "auto or mapping {rate, accel, magnitude}", "not shaped", "-", "One shaped reference (u_ref): auto (sized) or its limits."),
+    Key("codegen.reference_shaper.<reference>.accel", "number > 0 (below 1e30)", _REQ, "reference unit / s^2", "Largest acceleration of the shaped reference."),
+    Key("codegen.reference_shaper.<reference>.magnitude", "number > 0 (below 1e30)", "unbounded", "reference unit", "Largest magnitude of the shaped reference."),
+    Key("codegen.reference_shaper.<reference>.rate", "number > 0 (below 1e30)", _REQ, "reference unit / s", "Largest rate of the shaped reference."),
     Key("codegen.selftest_steps", "integer 1 to 256", "16", "steps", "Length of the known-answer vector of name_selftest()."),
     Key("codegen.tracking_time", "number > 0", "the design's tau", "s", "anti_windup back_calculation: the tracking time constant."),
     # ------------------------------------------------------------------ verify

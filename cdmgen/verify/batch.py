@@ -261,6 +261,8 @@ def _exact_checks(impl: RefBatch, ir: ControllerIR, hold: Lanes, v: Lanes,
     """After a reset: does an exact bumpless state value exist, per reset lane."""
     interp = impl.interp
     x = [impl.s.x[i] for i in range(ir.nx)]
+    if ir.ns:
+        v = interp.rest_inputs(v)[0]
     for lane in np.flatnonzero(lanes):
         ok = True
         for j, c in enumerate(ir.commands):

@@ -26,6 +26,19 @@ from .plant import LaneAffine
 Array = NDArray[np.float64]
 Lanes = NDArray[Any]
 
+def c_rows(view: Lanes, nx: int) -> Lanes:
+    """The rows of :attr:`BatchState.x` from C states: ``x``, then the shaper's ``sy, sd``.
+
+    ``view`` is (..., N) of :attr:`CBatch.state_dtype`; the result is (..., nx + 2 ns, N)
+    (a view without a shaper, else a copy).
+    """
+    x = np.swapaxes(view["x"][..., :nx], -1, -2)
+    if "sy" not in (view.dtype.names or ()):
+        return x
+    return np.concatenate([x, np.swapaxes(view["sy"], -1, -2),
+                           np.swapaxes(view["sd"], -1, -2)], axis=-2)
+
+
 class CBatch:
     """The compiled C over N lanes: an array of N ``name_state_t`` and the batch driver.
 
@@ -50,6 +63,8 @@ class CBatch:
         fields = {"x": (self.dtype, (nxa // np.dtype(self.dtype).itemsize,)),
                   "cmd": (self.dtype, (ir.nu,)), "fault_count": (np.uint32, ()),
                   "status": (np.uint8, ())}
+        if ir.ns:
+            fields.update(sy=(self.dtype, (ir.ns,)), sd=(self.dtype, (ir.ns,)))
         dt = np.dtype({"names": list(fields), "formats": [fields[k] if fields[k][1] else
                                                           fields[k][0] for k in fields],
                        "offsets": [ffi.offsetof(st, k) for k in fields],
@@ -90,7 +105,7 @@ class CBatch:
 
     def state(self) -> BatchState:
         """The C states as arrays shaped like :class:`BatchState` (views, no copy)."""
-        return BatchState(self.view["x"][:, :self.ir.nx].T, self.view["cmd"].T,
+        return BatchState(c_rows(self.view, self.ir.nx), self.view["cmd"].T,
                           self.view["fault_count"], self.view["status"])
 
     def run_block(self, maps: PlantMaps, z: Array, pending: Array | None,

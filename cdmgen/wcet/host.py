@@ -32,7 +32,7 @@ from ..resources import c_runtime_dir
 from ..verify.compile import STRICT_FLAGS, compiler
 from ..verify.loop import RefController, bits
 from .cross import object_sizes, read_stack_info, run, tool
-from .inputs import Run, _kind
+from .inputs import Run, _kind, start_state
 from .m4 import all_runs, status_text
 from .result import WcetResult
 
@@ -80,7 +80,8 @@ def _state_record(ir: ControllerIR, st: State) -> bytes:
     nxa = max(ir.nx, 1)
     xs = [float(a) for a in st.x] + [0.0] * (nxa - ir.nx)
     return b"S" + _reals(ir, xs) + _reals(ir, [float(a) for a in st.cmd]) + \
-        struct.pack("<IB", st.fault_count, st.status)
+        struct.pack("<IB", st.fault_count, st.status) + \
+        _reals(ir, [float(a) for a in (*st.sy, *st.sd)])
 
 
 def encode(ir: ControllerIR, runs: list[Run]) -> tuple[bytes, list[tuple[Any, ...]], bytes,
@@ -101,13 +102,11 @@ def encode(ir: ControllerIR, runs: list[Run]) -> tuple[bytes, list[tuple[Any, ..
     count: dict[int, int] = {}
     for rn in runs:
         rc = RefController(ir)
-        r = rc.ref.real
         if rn.start is None:
             out += b"I"
         else:
             s = rn.start
-            rc.state = State(x=[r(a) for a in s.x], cmd=[r(a) for a in s.cmd],
-                             fault_count=s.fault_count, status=s.status)
+            rc.state = start_state(rc.ref, s)
             out += _state_record(ir, rc.state)
         last = [float(a) for a in rc.state.cmd]
         for k, v in enumerate(rn.inputs):
@@ -198,7 +197,8 @@ def measure_host(res: BuildResult, work: Path, random_vectors: int = 3000,
              "-c", str(src), "-o", f"_extra{i}.o"], f"compiling {src.name}", cwd=work)
         extra_objs.append(f"_extra{i}.o")
     run([*cc, "-O2", "-std=gnu99", "-no-pie", f"-DCDMGEN_NAME={name}",
-         f'-DCDMGEN_HEADER="{name}.h"', f"-DCDMGEN_NR={ir.nr}", f"-DCDMGEN_NY={ir.ny}", *alt,
+         f'-DCDMGEN_HEADER="{name}.h"', f"-DCDMGEN_NR={ir.nr}", f"-DCDMGEN_NY={ir.ny}",
+         *([f"-DCDMGEN_NS={ir.ns}"] if ir.ns else []), *alt,
          "-I.", str(c_runtime_dir() / "host_driver.c"), f"{name}.o", *extra_objs, "-o",
          exe.name], "building the host driver", cwd=work)
     runs, summary = inputs if inputs is not None else all_runs(res, random_vectors, seed)
@@ -282,7 +282,7 @@ def _compare(ir: ControllerIR, runs: list[Run], data: bytes) -> tuple[list[str],
     rs = 4 if ir.dtype == "float32" else 8
     fmt = "f" if rs == 4 else "d"
     nxa = max(ir.nx, 1)
-    step_len = rs * ir.nu + rs * (nxa + ir.nu) + 5
+    step_len = rs * ir.nu + rs * (nxa + ir.nu) + 5 + 2 * rs * ir.ns
     pos = 0
     bad: list[str] = []
     steps = 0
@@ -293,12 +293,14 @@ def _compare(ir: ControllerIR, runs: list[Run], data: bytes) -> tuple[list[str],
                 codes.append(struct.unpack_from("<i", data, pos)[0])
                 pos += 4
             vals = struct.unpack_from(f"<{ir.nu + nxa + ir.nu}{fmt}", data, pos)
-            fc, st = struct.unpack_from("<IB", data, pos + step_len - 5)
+            tail = pos + rs * (2 * ir.nu + nxa)
+            fc, st = struct.unpack_from("<IB", data, tail)
+            shp = struct.unpack_from(f"<{2 * ir.ns}{fmt}", data, tail + 5)
             pos += step_len
             steps += 1
             cmd = tuple(bits(a, ir.dtype) for a in vals[:ir.nu])
             snap = (*(bits(a, ir.dtype) for a in vals[ir.nu:ir.nu + ir.nx]),
-                    *(bits(a, ir.dtype) for a in vals[ir.nu + nxa:]), fc, st)
+                    *(bits(a, ir.dtype) for a in (*vals[ir.nu + nxa:], *shp)), fc, st)
             if (cmd != rn.cmd_bits[k] or snap != rn.state_bits[k]) and len(bad) < 10:
                 bad.append(f"{rn.kind} '{rn.name}' step {k}: host {cmd}/{snap}, reference "
                            f"{rn.cmd_bits[k]}/{rn.state_bits[k]}")

@@ -15,7 +15,6 @@ import numpy as np
 
 from ..build_supervisor import SupervisorBuild
 from ..codegen.ir import STATUS_NONFINITE_RESULT
-from ..codegen.reference import State
 from ..codegen.supervisor_ir import (
     SupervisorIR,
 )
@@ -409,7 +408,7 @@ def _reset_state(ref: SupervisorReference, dst: int, st: SupState,
     if not all(cref.finite(ref.real(h)) for h in st.cmd) or not all(
             cref.finite(a) for a in [*r, *y]):
         return None
-    probe = State(list(st.modes[dst].x), list(st.modes[dst].cmd), 0, 0)
+    probe = st.modes[dst].copy(0, 0)
     saved = cref.finite
     xs: list[Any] = []
 
