@@ -10,7 +10,7 @@
 # the less the omission weighs; at 15 ft/s the added terms (15 ft/s per rad/s of pitch or yaw
 # rate) are already of the size of the heave and yaw loops' own terms.
 # With identified derivatives, set them all under plant.parameters (every one of the model's
-# names, see README "Forward flight") and the trim under plant.trim.
+# names, see docs/guide/vehicle.md, "Forward flight") and the trim under plant.trim.
 #
 # The per-axis subsystems below contain neither term (w' += u0 q couples the pitch rate into
 # heave, v' -= u0 r the yaw rate into the lateral axis), so the hover loops would design the
