@@ -7,6 +7,7 @@
   (and runs under CDMGEN_LONG_TESTS);
 - every ```python block runs, a page's blocks in order in one namespace, in such a copy;
 - every ```yaml block parses, and a complete configuration (no ``...``) loads;
+- the C API page's interface block declares what the generated header declares;
 - every guide page is listed in docs/index.md and starts with a ``# Title``; README.md has at
   most 300 lines and its relative links resolve.
 
@@ -492,3 +493,40 @@ def test_gallery_margins_and_requirements_are_the_manifests() -> None:
     assert "NOT met" in lines[0] and f"{n} checks, 1 missed" in lines[0]
     assert lines[1].startswith(f"- missed: `{r0['key']}` at `{r0['where']}`")
     assert lines[1].endswith(f"short by {r0['by']:.3g}")
+
+
+# --------------------------------------------------------------------------- the C API page
+
+
+def _c_declarations(text: str, macros: dict[str, str]) -> set[str]:
+    """The declarations of a C text (typedefs, prototypes, struct members), normalised.
+
+    Comments and preprocessor lines dropped, the named macros replaced by their values,
+    runs of white space one space, none around punctuation.
+    """
+    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
+    text = "\n".join(x for x in text.splitlines() if not x.lstrip().startswith("#"))
+    for name, value in macros.items():
+        text = re.sub(rf"\b{name}\b", value, text)
+    out = set()
+    for part in re.split(r"[;{}]", text):
+        d = re.sub(r"\s*([(),\[\]*])\s*", r"\1", " ".join(part.split()))
+        if d:
+            out.add(d)
+    return out
+
+
+def test_the_c_api_pages_interface_is_the_generated_header() -> None:
+    """Every declaration of docs/guide/c_api.md's interface block is in the generated header
+    of r50_hover_lon (the array sizes as the header's macros give them)."""
+    page = GUIDE / "c_api.md"
+    block = next(b for b in blocks(page) if b.lang == "c")
+    header = (ROOT / "generated" / "r50_hover_lon" / "r50_hover_lon.h").read_text("utf-8")
+    macros = dict(re.findall(r"^#define (R50_HOVER_LON_N[XRYU]) (\d+)", header, re.M))
+    assert set(macros) == {"R50_HOVER_LON_NX", "R50_HOVER_LON_NR", "R50_HOVER_LON_NY",
+                           "R50_HOVER_LON_NU"}
+    documented = _c_declarations(block.text, {})
+    generated = _c_declarations(header, macros)
+    assert len(documented) >= 9
+    missing = sorted(documented - generated)
+    assert not missing, f"{block.id}: not in r50_hover_lon.h: {missing}"
