@@ -59,9 +59,6 @@ SKIP: dict[tuple[str, str], str] = {
     ("vehicle.md", "cdmgen verify examples/r50_hover_full.yaml"):
         "about 30 s of scenarios on 8 corners; tests/test_vehicle.py and "
         "tests/test_build_verify.py verify the four-axis example",
-    ("tune.md", "cdmgen tune examples/r50_hover_full.yaml"):
-        "a search of minutes over the four loops (and a synopsis with [options]); "
-        "tests/test_tune*.py run the tuner",
     ("report.md", "cdmgen report examples/r50_hover_full.yaml"):
         "the four-axis report with its LQR, Monte Carlo and faults (a minute or more); "
         "tests/test_report*.py build reports",
