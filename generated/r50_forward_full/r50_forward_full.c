@@ -488,7 +488,6 @@ static int r50_forward_full_reset_at_(r50_forward_full_state_t *s, const r50_for
                                       const r50_forward_full_real_t sy0[R50_FORWARD_FULL_NS], const r50_forward_full_real_t sd0[R50_FORWARD_FULL_NS])
 {
     r50_forward_full_real_t rs[R50_FORWARD_FULL_NR];
-    r50_forward_full_real_t dn[R50_FORWARD_FULL_NS];
     r50_forward_full_real_t x[9];
     r50_forward_full_real_t hc[R50_FORWARD_FULL_NU];
     int i;
@@ -512,6 +511,7 @@ static int r50_forward_full_reset_at_(r50_forward_full_state_t *s, const r50_for
     }
     if (result == 0) {
         r50_forward_full_real_t h;
+        r50_forward_full_real_t dn[R50_FORWARD_FULL_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_forward_full_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;

@@ -490,7 +490,6 @@ static int r50_hover_full_reset_at_(r50_hover_full_state_t *s, const r50_hover_f
                                     const r50_hover_full_real_t sy0[R50_HOVER_FULL_NS], const r50_hover_full_real_t sd0[R50_HOVER_FULL_NS])
 {
     r50_hover_full_real_t rs[R50_HOVER_FULL_NR];
-    r50_hover_full_real_t dn[R50_HOVER_FULL_NS];
     r50_hover_full_real_t x[9];
     r50_hover_full_real_t hc[R50_HOVER_FULL_NU];
     int i;
@@ -514,6 +513,7 @@ static int r50_hover_full_reset_at_(r50_hover_full_state_t *s, const r50_hover_f
     }
     if (result == 0) {
         r50_hover_full_real_t h;
+        r50_hover_full_real_t dn[R50_HOVER_FULL_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_hover_full_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;

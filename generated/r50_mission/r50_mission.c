@@ -507,7 +507,6 @@ static int r50_mission_hover_reset_at_(r50_mission_hover_state_t *s, const r50_m
                                        const r50_mission_real_t sy0[R50_MISSION_HOVER_NS], const r50_mission_real_t sd0[R50_MISSION_HOVER_NS])
 {
     r50_mission_real_t rs[R50_MISSION_HOVER_NR];
-    r50_mission_real_t dn[R50_MISSION_HOVER_NS];
     r50_mission_real_t x[9];
     r50_mission_real_t hc[R50_MISSION_HOVER_NU];
     int i;
@@ -531,6 +530,7 @@ static int r50_mission_hover_reset_at_(r50_mission_hover_state_t *s, const r50_m
     }
     if (result == 0) {
         r50_mission_real_t h;
+        r50_mission_real_t dn[R50_MISSION_HOVER_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_mission_hover_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;
@@ -1733,7 +1733,6 @@ static int r50_mission_forward_reset_at_(r50_mission_forward_state_t *s, const r
                                          const r50_mission_real_t sy0[R50_MISSION_FORWARD_NS], const r50_mission_real_t sd0[R50_MISSION_FORWARD_NS])
 {
     r50_mission_real_t rs[R50_MISSION_FORWARD_NR];
-    r50_mission_real_t dn[R50_MISSION_FORWARD_NS];
     r50_mission_real_t x[9];
     r50_mission_real_t hc[R50_MISSION_FORWARD_NU];
     int i;
@@ -1757,6 +1756,7 @@ static int r50_mission_forward_reset_at_(r50_mission_forward_state_t *s, const r
     }
     if (result == 0) {
         r50_mission_real_t h;
+        r50_mission_real_t dn[R50_MISSION_FORWARD_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_mission_forward_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;
@@ -2963,7 +2963,6 @@ static int r50_mission_hover_q_reset_at_(r50_mission_hover_q_state_t *s, const r
                                          const r50_mission_real_t sy0[R50_MISSION_HOVER_Q_NS], const r50_mission_real_t sd0[R50_MISSION_HOVER_Q_NS])
 {
     r50_mission_real_t rs[R50_MISSION_HOVER_Q_NR];
-    r50_mission_real_t dn[R50_MISSION_HOVER_Q_NS];
     r50_mission_real_t x[9];
     r50_mission_real_t hc[R50_MISSION_HOVER_Q_NU];
     int i;
@@ -2987,6 +2986,7 @@ static int r50_mission_hover_q_reset_at_(r50_mission_hover_q_state_t *s, const r
     }
     if (result == 0) {
         r50_mission_real_t h;
+        r50_mission_real_t dn[R50_MISSION_HOVER_Q_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_mission_hover_q_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;
@@ -4191,7 +4191,6 @@ static int r50_mission_forward_q_reset_at_(r50_mission_forward_q_state_t *s, con
                                            const r50_mission_real_t sy0[R50_MISSION_FORWARD_Q_NS], const r50_mission_real_t sd0[R50_MISSION_FORWARD_Q_NS])
 {
     r50_mission_real_t rs[R50_MISSION_FORWARD_Q_NR];
-    r50_mission_real_t dn[R50_MISSION_FORWARD_Q_NS];
     r50_mission_real_t x[9];
     r50_mission_real_t hc[R50_MISSION_FORWARD_Q_NU];
     int i;
@@ -4215,6 +4214,7 @@ static int r50_mission_forward_q_reset_at_(r50_mission_forward_q_state_t *s, con
     }
     if (result == 0) {
         r50_mission_real_t h;
+        r50_mission_real_t dn[R50_MISSION_FORWARD_Q_NS];  /* the shaper's moves (not kept: the state starts at sd0) */
         r50_mission_forward_q_shape_(sy0, sd0, ref, rs, dn);  /* the references the next step sees */
         for (i = 0; i < 9; ++i) {
             x[i] = 0.0f;
