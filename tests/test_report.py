@@ -387,3 +387,12 @@ def test_cli_can_skip_the_compare_list_and_the_faults(tmp_path: Path) -> None:
     assert not (out / "stuck_actuator.png").exists()
     # the pitch-rate verdict needs a theta and a q variant: without them, not a word of it
     assert "Pitch-rate" not in r.out and "Pitch-rate" not in summary
+
+
+def test_the_settling_p95_of_runs_that_never_settled_is_inf() -> None:
+    """Two plants that never settle (+inf) at the top: the 95th percentile is +inf, no NaN
+    and no floating-point warning (the suite turns warnings into errors)."""
+    from cdmgen.report.study import _p95
+    assert _p95(np.array([1.0, 2.0, np.inf, np.inf])) == np.inf
+    assert _p95(np.array([1.0, 2.0, 3.0])) == pytest.approx(2.9)
+    assert _p95(np.array([1.0] * 99 + [np.inf])) == 1.0

@@ -22,6 +22,7 @@ radius.
 
 from __future__ import annotations
 
+import math
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -297,6 +298,17 @@ class RefRobust:
     mc_y: Array
 
 
+def _p95(values: Array) -> float:
+    """95th percentile of NaN-free values that may be +inf (a run that never settled).
+
+    numpy interpolates between neighbours as ``a + (b - a) t``: between two infinities that
+    is ``inf - inf``, NaN, where the percentile is +inf.
+    """
+    with np.errstate(invalid="ignore"):
+        p = float(np.percentile(values, 95))
+    return math.inf if math.isnan(p) else p
+
+
 def _distribution(settling: Array, overshoot: Array) -> dict[str, float]:
     """Settling-time and overshoot statistics of the stable plants (NaN: unstable)."""
     s, o = settling, overshoot
@@ -305,8 +317,7 @@ def _distribution(settling: Array, overshoot: Array) -> dict[str, float]:
     return {
         "mc_settled": float(np.mean(np.isfinite(s))) if s.size else float("nan"),
         "mc_settling_median": float(np.median(fin)) if fin.size else float("nan"),
-        "mc_settling_p95": float(np.percentile(s[~np.isnan(s)], 95))
-        if np.any(~np.isnan(s)) else float("nan"),
+        "mc_settling_p95": _p95(s[~np.isnan(s)]) if np.any(~np.isnan(s)) else float("nan"),
         "mc_settling_max": float(np.max(fin)) if fin.size else float("nan"),
         "mc_overshoot_median": float(np.median(ofin)) if ofin.size else float("nan"),
         "mc_overshoot_p95": float(np.percentile(ofin, 95)) if ofin.size else float("nan"),
