@@ -11,6 +11,7 @@
  */
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include CDMGEN_HEADER
 
@@ -29,6 +30,10 @@ void CDMGEN_FN(_batch_step)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batc
 void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *lanes,
                              const cdmgen_batch_real_t *hold, const cdmgen_batch_real_t *ref,
                              const cdmgen_batch_real_t *meas, int *codes);
+
+void CDMGEN_FN(_batch_advance)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batch_real_t *v,
+                               cdmgen_batch_real_t *cmd, unsigned char *rec,
+                               size_t rec_stride);
 
 void CDMGEN_FN(_batch_init)(cdmgen_batch_state_t *s, size_t n)
 {
@@ -68,6 +73,38 @@ void CDMGEN_FN(_batch_step)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batc
     }
 }
 
+/* One step of every lane, in place, recorded word by word (cdmgen.verify.sup_lanes): s[l]
+ * steps on v (nv, n) lanes-last, [ref; meas] as the step reads them (v[i * n + l]); its
+ * commands go to cmd (nu, n); then its whole state, read as sizeof(name_state_t) /
+ * sizeof(name_real_t) words of sizeof(name_real_t) bytes each, is transposed into rec: word
+ * w of lane l at byte (w * rec_stride + l) * sizeof(name_real_t) (rec_stride in words: the
+ * records of many steps interleave). The batch reference replays from those words. Each
+ * lane is exactly one call of the generated function. */
+void CDMGEN_FN(_batch_advance)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batch_real_t *v,
+                               cdmgen_batch_real_t *cmd, unsigned char *rec,
+                               size_t rec_stride)
+{
+    cdmgen_batch_real_t r[CDMGEN_BUF(CDMGEN_NR)];
+    cdmgen_batch_real_t m[CDMGEN_BUF(CDMGEN_NY)];
+    cdmgen_batch_real_t c[CDMGEN_BUF(CDMGEN_NU)];
+    const cdmgen_batch_real_t *meas = v + (size_t)CDMGEN_NR * n;
+    const size_t ws = sizeof(cdmgen_batch_real_t);
+    const size_t nw = sizeof(cdmgen_batch_state_t) / sizeof(cdmgen_batch_real_t);
+    size_t l, j, w;
+    r[0] = m[0] = c[0] = 0;
+    for (l = 0u; l < n; ++l) {
+        const unsigned char *b = (const unsigned char *)&s[l];
+        cdmgen_batch_gather(r, m, v, meas, n, l);
+        CDMGEN_FN(_step)(&s[l], r, m, c);
+        for (j = 0u; j < (size_t)CDMGEN_NU; ++j) {
+            cmd[j * n + l] = c[j];
+        }
+        for (w = 0u; w < nw; ++w) {
+            (void)memcpy(rec + (w * rec_stride + l) * ws, b + w * ws, ws);
+        }
+    }
+}
+
 void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *lanes,
                              const cdmgen_batch_real_t *hold, const cdmgen_batch_real_t *ref,
                              const cdmgen_batch_real_t *meas, int *codes)
@@ -87,6 +124,55 @@ void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *l
             h[j] = hold[j * n + l];
         }
         codes[l] = CDMGEN_FN(_reset)(&s[l], h, r, m);
+    }
+}
+
+/* Lanes-last plant rows (cdmgen.verify.mission_lanes): out[i * n + l] = sum_j m[i][j][l]
+ * z[j * n + l] for rows i and lanes l, each lane's row summed left to right from the j = 0
+ * product; m is (rows, k, n) lanes-last (one matrix per lane: m[(i * k + j) * n + l]) or,
+ * with per_lane == 0, one (rows, k) row-major matrix shared by every lane. The loops over
+ * the lanes are contiguous (vectorised) and reorder no lane's operations; -ffp-contract=off
+ * keeps every product and sum separately rounded, as numpy computes them. */
+void CDMGEN_FN(_batch_rows)(size_t n, int rows, int k, const double *m, int per_lane,
+                            const double *z, double *out);
+
+void CDMGEN_FN(_batch_rows)(size_t n, int rows, int k, const double *m, int per_lane,
+                            const double *z, double *out)
+{
+    int i, j;
+    size_t l;
+    for (i = 0; i < rows; ++i) {
+        double *restrict o = out + (size_t)i * n;
+        if (k <= 0) {
+            for (l = 0u; l < n; ++l) {
+                o[l] = 0.0;
+            }
+        } else if (per_lane != 0) {
+            const double *restrict mi = m + (size_t)i * (size_t)k * n;
+            for (l = 0u; l < n; ++l) {
+                o[l] = mi[l] * z[l];
+            }
+            for (j = 1; j < k; ++j) {
+                const double *restrict mij = mi + (size_t)j * n;
+                const double *restrict zj = z + (size_t)j * n;
+                for (l = 0u; l < n; ++l) {
+                    o[l] = o[l] + mij[l] * zj[l];
+                }
+            }
+        } else {
+            const double *mi = m + (size_t)i * (size_t)k;
+            const double m0 = mi[0];
+            for (l = 0u; l < n; ++l) {
+                o[l] = m0 * z[l];
+            }
+            for (j = 1; j < k; ++j) {
+                const double mj = mi[j];
+                const double *restrict zj = z + (size_t)j * n;
+                for (l = 0u; l < n; ++l) {
+                    o[l] = o[l] + mj * zj[l];
+                }
+            }
+        }
     }
 }
 

@@ -310,6 +310,41 @@ def zoh_plant(a: Array, b: Array, t: float) -> tuple[Array, Array]:
     return e[:n, :n], e[:n, n:]
 
 
+def expm_batch(x: Array) -> Array:
+    """Matrix exponentials of N square matrices, (N, k, k), by scaling and squaring.
+
+    Each matrix is scaled by 2^-s to a 1-norm of at most 1/2, exponentiated by its Taylor
+    series to order 18 (truncation below 1e-22 relative) and squared s times.
+    """
+    m, k, _ = x.shape
+    norm = np.abs(x).sum(axis=1).max(axis=1) if k else np.zeros(m)
+    with np.errstate(divide="ignore"):
+        s = np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))
+    s = np.clip(s, 0, 1074).astype(int)
+    y = x / np.ldexp(1.0, s)[:, None, None]
+    eye = np.broadcast_to(np.eye(k), x.shape)
+    e = eye + y
+    term = y
+    for j in range(2, 19):
+        term = (term @ y) / j
+        e = e + term
+    for j in range(int(s.max(initial=0))):
+        sel = s > j
+        e[sel] = e[sel] @ e[sel]
+    return np.asarray(e, dtype=float)
+
+
+def zoh_batch(a: Array, b: Array, t: float) -> tuple[Array, Array]:
+    """Exact ZOH discretisation of N plants, ``(Phi, Gamma)`` (batched augmented expm)."""
+    m, n, k = b.shape
+    aug = np.zeros((m, n + k, n + k))
+    aug[:, :n, :n] = a * t
+    aug[:, :n, n:] = b * t
+    with np.errstate(all="ignore"):
+        e = expm_batch(aug)
+    return e[:, :n, :n], e[:, :n, n:]
+
+
 @dataclass(frozen=True)
 class SampledDataCheck:
     """The sampled-data loop (ZOH plant, discrete controller).

@@ -53,13 +53,20 @@ def batch_flags(src_dir: Path, name: str) -> tuple[str, ...]:
 
 
 def batch_cdef(name: str) -> str:
-    """Declarations of the batch driver's functions (``name_batch_init/step/reset/affine/run``)."""
+    """Declarations of the batch driver's functions (``name_batch_init/step/...``).
+
+    ``init``, ``step``, ``reset``, ``advance``, ``rows``, ``affine`` and ``run``.
+    """
     r, s = f"{name}_real_t", f"{name}_state_t"
     return (f"void {name}_batch_init({s} *s, size_t n);\n"
             f"void {name}_batch_step({s} *s, size_t n, const {r} *ref, const {r} *meas, "
             f"{r} *cmd);\n"
             f"void {name}_batch_reset({s} *s, size_t n, const uint8_t *lanes, const {r} *hold, "
             f"const {r} *ref, const {r} *meas, int *codes);\n"
+            f"void {name}_batch_advance({s} *s, size_t n, const {r} *v, {r} *cmd, "
+            f"unsigned char *rec, size_t rec_stride);\n"
+            f"void {name}_batch_rows(size_t n, int rows, int k, const double *m, "
+            f"int per_lane, const double *z, double *out);\n"
             f"void {name}_batch_affine(size_t n, int rows, int k, const double *m, "
             f"size_t lane_stride, const double *z, double *out);\n"
             f"int {name}_batch_run({s} *s, size_t n, int steps, int np_, int mp, int rows, "
@@ -81,7 +88,9 @@ class CModule:
     lib : Any
         The compiled functions ``name_init``, ``name_step``, ``name_reset``,
         ``name_selftest``, and the batch driver's ``name_batch_init``, ``name_batch_step``,
-        ``name_batch_reset`` (``c_runtime/batch_driver.c``: one call runs every lane),
+        ``name_batch_reset``, ``name_batch_advance`` (one step from recorded states),
+        ``name_batch_rows`` (lanes-last plant rows)
+        (``c_runtime/batch_driver.c``: one call runs every lane),
         ``name_batch_affine`` (the lanes' float64 plants in the order of
         :func:`cdmgen.verify.plant.affine`) and ``name_batch_run`` (blocks of closed-loop
         steps, plants included, recorded for the reference's replay).

@@ -37,6 +37,7 @@ from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
 from .loop import Scenario
+from .mission_lanes import FamilyLanes, LanePlant, c_affine
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -146,8 +147,14 @@ def _exact_possible(ref: SupervisorReference, st: SupState, dst: int, v: list[An
     return ok, grid
 
 
-def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
-    """The mission with the C driving the plant and the reference in lockstep."""
+def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
+        plant: LanePlant | None = None) -> _Run:
+    """The mission with the C driving the plant and the reference in lockstep.
+
+    ``plant`` is one lane of a mission plant (default: the family's,
+    :class:`~cdmgen.verify.mission_lanes.FamilyLanes`); the batch mission flies N lanes of
+    the same.
+    """
     ir = sb.ir
     sup = sb.config.supervisor
     assert sup is not None
@@ -170,7 +177,6 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         windows.append((ir.meas_names.index(sig), k0, k1))
     y_idx = [family.outputs.index(s) for s in ir.meas_names]
     u_idx = [family.inputs.index(c) for c in ir.cmd_names]
-    i_speed = family.states.index(SPEED)
     limits = [(c.low, c.high) for c in ir.modes[0].controller.commands]
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
     ffi, lib = mod.ffi, mod.lib
@@ -182,8 +188,9 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     getattr(lib, f"{ir.name}_init")(s)
     ref = SupervisorReference(ir)
     st = ref.init()
-    x = np.zeros(len(family.states))
-    u_plant = np.zeros(len(family.inputs))
+    if plant is None:
+        plant = FamilyLanes(family, 1, affine=c_affine(mod))
+    u_plant = np.zeros((len(family.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * ir.nu
     run = _Run(steps=n)
@@ -192,7 +199,7 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     rate = RateCheck(ir) if ir.rate_limit is not None else None
     since = -1  # steps since the last switch (-1: none yet)
     for k in range(n):
-        y = family.c @ x
+        y = plant.output()[:, 0]
         refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
@@ -247,16 +254,15 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         run.y.append(y)
         run.cmd.append(cmd_c)
         run.modes.append(int(s.mode))
-        if not np.all(np.isfinite(x)):
+        if not plant.finite()[0]:
             run.failures.append(f"the plant is not finite from step {k}")
             run.steps = k + 1
             break
         applied = cmd_c
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
-        u_plant[u_idx] = applied
-        phi_m, gam = family.step_matrices(float(x[i_speed]))
-        x = phi_m @ x + gam @ u_plant
+        u_plant[u_idx, 0] = applied
+        plant.advance(u_plant)
         if len(run.failures) > 20:
             break
     run.seen = [list(p) for p in st.seen]

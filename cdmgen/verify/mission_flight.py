@@ -16,6 +16,7 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
+from .mission_lanes import FamilyLanes, LanePlant
 from .mission_plant import (
     SPEED,
     failure_windows,
@@ -61,12 +62,14 @@ class MissionFlight:
 
 
 def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
-                board: BoardStep | None = None) -> MissionFlight:
+                board: BoardStep | None = None, plant: LanePlant | None = None
+                ) -> MissionFlight:
     """The config's mission, closed loop, as ``cdmgen verify`` flies it.
 
-    The plant (:mod:`cdmgen.verify.mission_plant`) is driven by ``board``'s commands when
-    one is given (its commands and state compared with the reference's, bit for bit, at
-    every step), else by the reference's.
+    The plant (one lane of :class:`~cdmgen.verify.mission_lanes.FamilyLanes` unless
+    ``plant`` is given) is driven by ``board``'s commands when one is given (its commands
+    and state compared with the reference's, bit for bit, at every step), else by the
+    reference's.
     """
     ir = sb.ir
     sup = sb.config.supervisor
@@ -81,18 +84,18 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     windows = [(ir.meas_names.index(sig), k0, k1) for sig, k0, k1 in failure_windows(m, t)]
     y_idx = [fam.outputs.index(s) for s in ir.meas_names]
     u_idx = [fam.inputs.index(c) for c in ir.cmd_names]
-    i_speed = fam.states.index(SPEED)
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
     names = [mm.name for mm in ir.modes]
     ref = SupervisorReference(ir)
     st = ref.init()
-    x = np.zeros(len(fam.states))
-    u = np.zeros(len(fam.inputs))
+    if plant is None:
+        plant = FamilyLanes(fam, 1)
+    u = np.zeros((len(fam.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * sb.ir.nu
     out = MissionFlight()
     for k in range(n):
-        y = fam.c @ x
+        y = plant.output()[:, 0]
         refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
         out.states.append(copy_state(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
@@ -115,14 +118,13 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
         out.y.append(y)
         out.cmd.append([float(c) for c in cmd])
         out.steps = k + 1
-        if not np.all(np.isfinite(x)):
+        if not plant.finite()[0]:
             break
         applied = [float(c) for c in cmd]
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
-        u[u_idx] = applied
-        phi, gam = fam.step_matrices(float(x[i_speed]))
-        x = phi @ x + gam @ u
+        u[u_idx, 0] = applied
+        plant.advance(u)
     return out
 
 
