@@ -12,10 +12,11 @@ The public API is what this package names (python-control style)::
     b.write("out/")
     r = cdmgen.verify(b); r.passed
 
-:func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report` and the
-:class:`Design` and :class:`Build` they return; :class:`ConfigError` (bad input) and
-:class:`CheckFailed` (a check failed). Nothing else is promised. The command line
-(``cdmgen --help``) is a thin layer over the same functions; README.md documents both.
+:func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report`,
+:func:`mission_monte_carlo` and the :class:`Design` and :class:`Build` they return;
+:class:`ConfigError` (bad input) and :class:`CheckFailed` (a check failed). Nothing else is
+promised. The command line (``cdmgen --help``) is a thin layer over the same functions;
+README.md documents both.
 """
 
 __version__ = "0.1.0"
@@ -23,7 +24,7 @@ __version__ = "0.1.0"
 import sys
 import types
 
-from .api import Build, Design, build, design, pil, report, verify, wcet
+from .api import Build, Design, build, design, mission_monte_carlo, pil, report, verify, wcet
 from .errors import CdmgenError, CheckFailed, ConfigError
 
 _API = frozenset({"build", "design", "pil", "report", "verify", "wcet"})
@@ -46,4 +47,4 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 __all__ = ["Build", "CdmgenError", "CheckFailed", "ConfigError", "Design", "__version__",
-           "build", "design", "pil", "report", "verify", "wcet"]
+           "build", "design", "mission_monte_carlo", "pil", "report", "verify", "wcet"]

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     from .pil import PilResult
     from .report import Report
     from .report.mission import MissionReport
+    from .report.mission_mc import MissionMonteCarlo
     from .verify import VerifyResult
     from .verify.mission import MissionResult
     from .wcet.result import WcetResult
@@ -509,3 +510,56 @@ def report(config: Any, *, monte_carlo: int | None = None, wcet: str | None = No
                            faults_for=faults, compare=compare)
     except DesignError as err:
         raise cfg.locate(err) from None
+
+
+def mission_monte_carlo(config: Any, missions: int | None = None, *,
+                        max_steps: int | None = None, **sections: Any) -> MissionMonteCarlo:
+    """The Monte Carlo of a supervisor config's mission, its generated C in the loop.
+
+    N missions, each on its own perturbed vehicle (the report's perturbation draws), flown
+    as lanes of one batch: the supervisor's generated C steps every lane, its batch
+    reference replays every step bit for bit; judged against
+    ``supervisor.mission.envelope``.
+
+    Parameters
+    ----------
+    config : Build, Config, str, Path or dict
+        A supervisor configuration.
+    missions : int, optional
+        Number of missions (default ``supervisor.mission.monte_carlo``).
+    max_steps : int, optional
+        Fly only the mission's first steps.
+    **sections : dict
+        As for :func:`build`.
+
+    Returns
+    -------
+    MissionMonteCarlo
+        ``passed``, ``verdict`` (``share``, ``completed``, ``worst``, ``reasons``), ``batch``
+        (bit-exactness, figures, timing), ``verdict_line()``.
+
+    Raises
+    ------
+    ConfigError
+        Not a supervisor configuration, or an invalid one.
+    """
+    from .build_supervisor import build_supervisor
+    from .report.mission_mc import mission_monte_carlo as run
+
+    if missions is not None and not 0 <= missions <= 1_000_000:
+        raise ConfigError(f"missions: must be between 0 and 1000000 ({missions} given)",
+                          source="cdmgen.mission_monte_carlo")
+    name = sections.pop("name", None)
+    from .build_supervisor import SupervisorBuild
+
+    sb: SupervisorBuild
+    if isinstance(config, Build) and isinstance(config.result, SupervisorBuild):
+        sb = config.result
+    else:
+        cfg = _config(config, "config", sections=sections, name=name)
+        if cfg.supervisor is None:
+            raise ConfigError("the Monte Carlo of a mission needs a supervisor config (a "
+                              "'supervisor' section with its mission)", key="supervisor",
+                              source=cfg.source.name)
+        sb = build_supervisor(cfg)
+    return run(sb, missions, max_steps=max_steps)

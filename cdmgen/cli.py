@@ -235,12 +235,23 @@ def cmd_report(args: argparse.Namespace) -> int:
     if isinstance(rep, MissionReport):  # a supervisor: the mission, per mode and phase
         rep.write(out, force=args.force)
         sys.stdout.write(f"{cfg.name}: wrote {out}/index.html, {out}/summary.md and 1 figure\n"
-                         f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n")
+                         f"  {rep.verdicts['mission']}\n  {rep.verdicts['c_loop']}\n"
+                         f"  {rep.verdicts['mission_mc']}\n")
+        mc = rep.monte_carlo
+        for line in (mc.failed_lines() if mc is not None else []):
+            sys.stdout.write(f"    left the envelope: {line}\n")
         from .report.mission import c_bit_exact as mission_bit_exact
 
         if not mission_bit_exact(rep):
             sys.stderr.write("cdmgen report: a mode's generated C differs from the reference "
                              "on some lanes (see above)\n")
+            return 1
+        if mc is not None and not mc.passed:
+            why = ("the supervisor's generated C differs from the reference on some missions"
+                   if not (mc.batch.bit_exact or mc.missions == 0) else
+                   f"{mc.verdict.share:.1%} of the missions completed within the envelope, "
+                   f"fewer than supervisor.mission.envelope.required ({mc.required:.1%})")
+            sys.stderr.write(f"cdmgen report: {why} (see above)\n")
             return 1
         return 0
     rep.write(out, force=args.force)
@@ -320,7 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--out", metavar="DIR", help="output directory "
                    "(default reports/<name>/)")
     r.add_argument("--monte-carlo", metavar="N", type=int,
-                   help="Monte Carlo plants (default report.monte_carlo)")
+                   help="Monte Carlo plants (default report.monte_carlo); of a supervisor: "
+                   "also the missions of its Monte Carlo (default "
+                   "supervisor.mission.monte_carlo)")
     r.add_argument("--wcet", choices=("cortex-m4f", "host"),
                    help="also measure cycles per step on this target (slow)")
     r.add_argument("--force", action="store_true",

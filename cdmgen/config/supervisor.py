@@ -35,7 +35,13 @@ SUPERVISOR_KEYS = ("modes", "initial", "safe", "transitions", "mission", "rate_l
 RATE_LIMIT_KEYS = ("steps", "rates")
 #: the largest rate [command units per second]: a step of 1e30 is no limit
 MAX_RATE = 1e30
-MISSION_KEYS = ("speed", "hover", "ramp", "cruise", "failures")
+MISSION_KEYS = ("speed", "hover", "ramp", "cruise", "failures", "envelope", "monte_carlo")
+ENVELOPE_KEYS = ("max_abs", "pinned", "end_speed_share", "required")
+#: the default attitude bound [rad]: 30 deg, ArduPilot's default ANGLE_MAX (an assumption:
+#: state the vehicle's own under supervisor.mission.envelope.max_abs)
+DEFAULT_ATTITUDE = 0.5235987755982988
+#: the default Monte Carlo of the mission: missions
+DEFAULT_MISSIONS = 1000
 FAILURE_KEYS = ("signal", "phase", "at", "length")
 #: the mission's phases (``failures[i].phase``)
 PHASES = ("hover", "accelerate", "cruise", "decelerate", "hover_again")
@@ -148,6 +154,42 @@ class FailureSpec:
 
 
 @dataclass(frozen=True)
+class EnvelopeSpec:
+    """``supervisor.mission.envelope``: what a mission must stay within to count as completed.
+
+    A mission is completed when its plant stays finite and its commands finite, every output
+    named in ``max_abs`` stays within its bound, no command sits at one of its limits for
+    longer than ``pinned``, and it ends in the initial mode within ``end_speed_share`` of
+    the cruise speed of its final speed reference.
+
+    Attributes
+    ----------
+    max_abs : tuple of (str, float)
+        Plant output name and the largest ``|y|`` allowed [its unit; rad for phi, theta].
+        Default: phi and theta within 30 deg (ArduPilot's default ANGLE_MAX, an assumption)
+        where the plant has them.
+    pinned : float
+        The longest a command may stay at one of its limits [s] (default 1 s, an assumption).
+    end_speed_share : float
+        The largest final speed error, a share of the cruise speed (default 0.05, verify's).
+    required : float or None
+        The share of the Monte Carlo's missions that must complete (``cdmgen report`` exits
+        1 below it); None: no requirement (the share is reported).
+    stated : bool
+        Whether the config states the envelope (else every value is the default).
+    key : str
+        Config key (for messages).
+    """
+
+    max_abs: tuple[tuple[str, float], ...] | None = None
+    pinned: float = 1.0
+    end_speed_share: float = 0.05
+    required: float | None = None
+    stated: bool = False
+    key: str = "supervisor.mission.envelope"
+
+
+@dataclass(frozen=True)
 class MissionSpec:
     """``supervisor.mission``: what ``cdmgen verify`` flies.
 
@@ -163,6 +205,11 @@ class MissionSpec:
         Phase durations [s].
     failures : tuple of FailureSpec
         The sensor failures.
+    envelope : EnvelopeSpec
+        What a mission must stay within (the Monte Carlo of the mission).
+    monte_carlo : int
+        Missions of ``cdmgen report``'s Monte Carlo of the mission (``--monte-carlo``
+        overrides it).
     """
 
     speed: float = 15.0
@@ -170,6 +217,8 @@ class MissionSpec:
     ramp: float = 20.0
     cruise: float = 40.0
     failures: tuple[FailureSpec, ...] = ()
+    envelope: EnvelopeSpec = field(default_factory=EnvelopeSpec)
+    monte_carlo: int = DEFAULT_MISSIONS
 
     @property
     def duration(self) -> float:
@@ -429,4 +478,38 @@ def _mission(node: Node | None) -> MissionSpec:
                               f"{phase} phase ({end - start:g} s)")
         failures.append(FailureSpec(fnode.req("signal").identifier("signal name"), phase, at,
                                     length))
-    return replace(m, failures=tuple(failures))
+    mc = node.child("monte_carlo")
+    return replace(m, failures=tuple(failures), envelope=_envelope(node.child("envelope")),
+                   monte_carlo=mc.integer(minimum=0, maximum=1_000_000) if mc is not None
+                   else DEFAULT_MISSIONS)
+
+
+def _envelope(node: Node | None) -> EnvelopeSpec:
+    """``supervisor.mission.envelope``: ``{max_abs: {OUTPUT: BOUND}, pinned, ...}``."""
+    if node is None:
+        return EnvelopeSpec()
+    node.mapping(ENVELOPE_KEYS)
+    ma = node.child("max_abs")
+    max_abs = None
+    if ma is not None:
+        if not isinstance(ma.value, dict) or not ma.value:
+            raise ma.error("must map plant outputs to the largest |value| allowed, e.g. "
+                           "{phi: 0.5, theta: 0.5} (rad)")
+        items = []
+        for sig in ma.value:
+            why = check_c_identifier(str(sig), "signal name")
+            if why:
+                raise ma.req(sig).error(why)
+            items.append((str(sig), ma.req(sig).number(positive=True)))
+        max_abs = tuple(items)
+    pn = node.child("pinned")
+    es = node.child("end_speed_share")
+    rq = node.child("required")
+    share = es.number(positive=True) if es is not None else 0.05
+    if es is not None and not share <= 1.0:
+        raise es.error(f"must be at most 1 ({share:g} given)")
+    req = rq.number(nonnegative=True) if rq is not None else None
+    if rq is not None and req is not None and not req <= 1.0:
+        raise rq.error(f"must be a share between 0 and 1 ({req:g} given)")
+    return EnvelopeSpec(max_abs, pn.number(positive=True) if pn is not None else 1.0, share,
+                        req, True, node.key)

@@ -10,7 +10,11 @@ time in the mode, the largest speed error, attitude and command while in it. Rob
 mode is the single-controller report's study (:func:`cdmgen.report.study.robust`: the corner
 grid and the Monte Carlo draw of ``report`` on each mode's controller, on its condition's
 plant; stability and damping from the float64 loop's eigenvalues, the time responses with the
-mode's generated C in the loop, every lane bit-exact against the batch reference).
+mode's generated C in the loop, every lane bit-exact against the batch reference). The
+Monte Carlo of the mission (:mod:`cdmgen.report.mission_mc`): N missions, each on its own
+perturbed vehicle, the supervisor's generated C in the loop and every lane bit-exact
+against the supervisor's batch reference; the share completed within the envelope and the
+worst case.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_refer
 from ..verify.mission_result import PhaseFigures
 from . import MARKER_TEXT
 from .figures import save
+from .mission_mc import MissionMonteCarlo, mission_monte_carlo
 from .page import Section, Table, num, render_html, render_markdown
 from .perturb import plan
 from .study import Robust, robust
@@ -61,7 +66,9 @@ class MissionReport:
     plotted : dict
         The figure's labelled lines' y data.
     verdicts : dict
-        ``mission``: one sentence.
+        ``mission``, ``c_loop``, ``mission_mc``: one sentence each.
+    monte_carlo : MissionMonteCarlo or None
+        The Monte Carlo of the mission (N missions with the generated C in the loop).
     """
 
     name: str
@@ -72,6 +79,7 @@ class MissionReport:
     files: dict[str, bytes] = field(default_factory=dict)
     plotted: dict[str, Any] = field(default_factory=dict)
     verdicts: dict[str, str] = field(default_factory=dict)
+    monte_carlo: MissionMonteCarlo | None = None
 
     def write(self, directory: Any, force: bool = False) -> None:
         """Write the files into ``directory`` as a whole (the build's atomic writer)."""
@@ -217,7 +225,9 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     sb : SupervisorBuild
         The supervisor build.
     monte_carlo : int, optional
-        Monte Carlo plants per mode (default each mode's ``report.monte_carlo``).
+        Monte Carlo plants per mode (default each mode's ``report.monte_carlo``) and
+        missions of the Monte Carlo of the mission (default
+        ``supervisor.mission.monte_carlo``).
     max_steps : int, optional
         Fly only the mission's first steps (the tests).
     """
@@ -227,7 +237,9 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     phases = _phase_figures(sb, run, fam)
     per_mode = _per_mode(sb, fl, fam)
     rob = mode_robustness(sb, monte_carlo)
-    rep = MissionReport(sb.ir.name, fl, phases, per_mode, rob)
+    mc = mission_monte_carlo(sb, monte_carlo, max_steps=max_steps)
+    rep = MissionReport(sb.ir.name, fl, phases, per_mode, rob, monte_carlo=mc)
+    rep.verdicts["mission_mc"] = mc.verdict_line()
     png, data = save(mission_figure(sb, fl, fam))
     rep.files[FIGURE] = png
     rep.plotted[FIGURE] = data
@@ -266,6 +278,7 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
                                         "eigenvalues, the time responses with the mode's "
                                         "generated C in the loop.", rep.verdicts["c_loop"]),
                 tables=(rob_t,)),
+        mc.section(),
     ]
     title = f"cdmgen report: {sb.ir.name} (supervisor, {len(names)} modes)"
     rep.files["index.html"] = render_html(title, sections).encode()

@@ -148,19 +148,19 @@ def _exact_possible(ref: SupervisorReference, st: SupState, dst: int, v: list[An
 
 
 def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
-        plant: LanePlant | None = None) -> _Run:
+        plant: LanePlant | None = None, max_steps: int | None = None) -> _Run:
     """The mission with the C driving the plant and the reference in lockstep.
 
     ``plant`` is one lane of a mission plant (default: the family's,
     :class:`~cdmgen.verify.mission_lanes.FamilyLanes`); the batch mission flies N lanes of
-    the same.
+    the same. ``max_steps``: only the mission's first steps.
     """
     ir = sb.ir
     sup = sb.config.supervisor
     assert sup is not None
     m = sup.mission
     t = ir.sample_time
-    n = round(m.duration / t)
+    n = round(m.duration / t) if max_steps is None else min(max_steps, round(m.duration / t))
     tt: Any = np.arange(n) * t
     uref = speed_reference(m, tt)
     if f"{SPEED}_ref" not in ir.ref_names or SPEED not in ir.meas_names:
