@@ -419,14 +419,15 @@ def test_mission_models_the_computation_delay(sb: SupervisorBuild, tmp_path: Pat
                      "computation_delay: true}"), "delay.yaml"))
 
     def replay(fam: Any, cmds: list[list[float]], shift: int) -> Any:
+        from cdmgen.verify.mission_lanes import FamilyLanes
+
         u_idx = [fam.inputs.index(c) for c in sb.ir.cmd_names]
-        i_speed = fam.states.index("u")
-        x, u, ys = np.zeros(len(fam.states)), np.zeros(len(fam.inputs)), []
+        plant = FamilyLanes(fam, 1)    # the mission plant, one lane (numpy)
+        u, ys = np.zeros((len(fam.inputs), 1)), []
         for k in range(len(cmds)):
-            ys.append(fam.c @ x)
-            u[u_idx] = cmds[k - shift] if k >= shift else [0.0] * sb.ir.nu
-            phi, gam = fam.step_matrices(float(x[i_speed]))
-            x = phi @ x + gam @ u
+            ys.append(plant.output()[:, 0])
+            u[u_idx, 0] = cmds[k - shift] if k >= shift else [0.0] * sb.ir.nu
+            plant.advance(u)
         return np.array(ys)
 
     for build, shift in ((sb, 0), (sbd, 1)):

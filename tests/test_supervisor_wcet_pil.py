@@ -315,9 +315,15 @@ def test_report_of_a_supervisor(tmp_path: Path) -> None:
         assert re.search(rf"{mode}: 10 Monte Carlo plants and \d+ corners \([\d,]+ closed-loop "
                          r"runs, [\d,]+ controller steps\), every lane was bit-exact", r.out), r.out
     assert "C in the loop, each mode's controller" in md
+    # the Monte Carlo of the mission: 10 missions, the supervisor's C in the loop
+    assert re.search(r"Monte Carlo of the mission: 10 missions \(4,500 steps each, 45,000 "
+                     r"supervisor steps with the generated C in the loop, every lane bit-exact "
+                     r"against the batch reference\) in [\d.]+ s: \d+ \([\d.]+%\) completed "
+                     r"within the envelope; worst: lane \d+ \(", r.out), r.out
+    assert "## Monte Carlo of the mission" in md
     png = (out / "mission.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
-    assert (out / "index.html").read_text().count("<table>") == 3
+    assert (out / "index.html").read_text().count("<table>") == 4
 
 
 def test_mission_figure_lines_and_shading(sb: SupervisorBuild) -> None:

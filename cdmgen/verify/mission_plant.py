@@ -3,7 +3,8 @@
 The plant of a supervisor mission is the family of its flight conditions' coupled plants,
 **interpolated linearly in forward speed** between the conditions' trim speeds (``u0``), at
 the current speed of the simulated vehicle (clamped to the conditions' range), frozen over
-each step and discretised exactly (ZOH) step by step. Why interpolated and not switched:
+each step (its discretisation over lanes: :mod:`cdmgen.verify.mission_lanes`). Why
+interpolated and not switched:
 the plant must not jump when the supervisor does (a switched plant would move with the
 mode logic it is meant to test), and for the R-50 example the two conditions differ only by
 the trim's kinematic coupling (``v' -= u0 r``, ``w' += u0 q``), which is linear in ``u0``:
@@ -16,30 +17,27 @@ The state is that of the slowest condition's model (for the R-50: deviations fro
 ``u`` is the forward speed itself), and so are the measurements the supervisor receives;
 each mode's controller sees them minus its own trim (the supervisor subtracts it).
 
-The speed that schedules the plant is taken to the nearest ``SPEED_GRID`` (0.05 ft/s for the
-R-50) so that each step's exact ZOH matrices are computed once per grid speed rather than
-once per step: the kinematic coupling then differs by at most 0.025 ft/s times the body
-rate from that of the exact speed, far below the model's own uncertainty.
+Every flight of the mission (verify's, the reference flight of wcet, PIL and the report,
+the Monte Carlo's lanes) flies :class:`cdmgen.verify.mission_lanes.FamilyLanes`: the exact
+ZOH at the trim speeds and at speeds between them, interpolated at each step's speed.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.discretize import zoh_plant
 from ..codegen.supervisor_lower import condition_trim
 from ..config.supervisor import MissionSpec
 from ..errors import CheckFailed
 
 Array = NDArray[np.float64]
 SPEED = "u"  # the mission's speed signal (plant state and output; reference u_ref)
-SPEED_GRID = 0.05  # [unit of u] resolution of the speed that schedules the plant
 
 
 @dataclass(frozen=True)
@@ -136,8 +134,6 @@ class PlantFamily:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     sample_time: float
-    _cache: dict[float, tuple[Array, Array]] = field(default_factory=dict, compare=False,
-                                                      repr=False)
 
     @property
     def description(self) -> str:
@@ -147,17 +143,8 @@ class PlantFamily:
         pts = ", ".join(f"{n} at {SPEED} = {s:g}" for n, s in zip(self.names, self.speeds,
                                                                    strict=True))
         return (f"the conditions' coupled plants interpolated linearly in the vehicle's "
-                f"speed {SPEED} ({pts}; clamped outside), exact ZOH at each step's speed to "
-                f"{SPEED_GRID:g}")
-
-    def step_matrices(self, speed: float) -> tuple[Array, Array]:
-        """``(Phi, Gamma)`` of the plant at a speed (to ``SPEED_GRID``, clamped)."""
-        s = self.speeds
-        v = min(max(speed, s[0]), s[-1]) if np.isfinite(speed) else s[0]
-        key = round(v / SPEED_GRID) * SPEED_GRID
-        if key not in self._cache:
-            self._cache[key] = zoh_plant(*self.continuous(key), self.sample_time)
-        return self._cache[key]
+                f"speed {SPEED} ({pts}; clamped outside), exact ZOH at the trim speeds and "
+                f"between them, interpolated at each step's speed")
 
     def continuous(self, speed: float) -> tuple[Array, Array]:
         """``(A, B)`` interpolated at a speed (clamped to the trim range)."""

@@ -1,0 +1,104 @@
+"""Benchmark of the mission's Monte Carlo: supervisor steps per second with its C in the loop.
+
+For examples/r50_mission.yaml (four modes on all four axes, 10,000 steps per mission), in
+one run:
+
+- *scalar*: verify's mission (``cdmgen.verify.mission.fly``): one cffi call of the
+  supervisor's ``name_step`` per step and the scalar reference beside it, compared bit for
+  bit;
+- *batch, checked*: the Monte Carlo of the mission as ``cdmgen report`` runs it
+  (``cdmgen.report.mission_mc.mission_monte_carlo``): N missions on their perturbed
+  vehicles, one call of ``name_batch_advance`` per step for every lane, every step of every
+  lane replayed by the supervisor's batch reference in a second thread and compared bit for
+  bit; where the time went (the C, the plant, the replay);
+- *batch, C only*: the same lanes without the reference (for scale).
+
+Goals (issue 18): at least 1,000,000 checked supervisor steps per second, and 1,000
+missions of 10,000 steps in under a minute. The load of the machine is printed with every
+figure (``uptime``'s). Not a test:
+
+    .venv/bin/python bench/bench_mission.py [-n 1000] [--steps 10000] [--config FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from cdmgen.build_supervisor import build_supervisor
+from cdmgen.config.core import load_config
+from cdmgen.report.mission_mc import mission_monte_carlo, perturbed_family
+from cdmgen.verify.mission import fly, load_supervisor
+from cdmgen.verify.mission_batch import fly_batch
+from cdmgen.verify.mission_lanes import FamilyLanes, c_affine
+from cdmgen.verify.mission_plant import plant_family
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load() -> str:
+    """The load averages (1, 5, 15 min) and the CPU count, as ``uptime`` shows them."""
+    if not hasattr(os, "getloadavg"):
+        return "load average unknown"
+    a, b, c = os.getloadavg()
+    return f"load average {a:.2f}, {b:.2f}, {c:.2f} on {os.cpu_count()} CPUs"
+
+
+def main() -> None:
+    """Run the benchmark and print the figures."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-n", type=int, default=1000, help="missions (lanes)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="steps per mission (default: the whole mission)")
+    ap.add_argument("--scalar-steps", type=int, default=2000,
+                    help="steps of the scalar mission timed")
+    ap.add_argument("--config", default=str(ROOT / "examples" / "r50_mission.yaml"))
+    args = ap.parse_args()
+    sb = build_supervisor(load_config(args.config))
+    fam = plant_family(sb)
+    print(f"The Monte Carlo of {sb.ir.name}'s mission with the supervisor's C in the loop "
+          f"({len(sb.ir.modes)} modes, {sb.ir.nx} controller states, {sb.ir.nu} commands; "
+          f"{_load()})")
+    with tempfile.TemporaryDirectory() as tmp:
+        mod, _ = load_supervisor(sb, None, Path(tmp))
+        t0 = time.perf_counter()
+        run = fly(sb, mod, fam, max_steps=args.scalar_steps)
+        scalar = run.steps / (time.perf_counter() - t0)
+        print(f"  scalar (verify's fly, C and reference per step): {scalar:,.0f} steps/s "
+              f"({run.steps:,} steps, bit-exact {run.bit_exact})")
+        t0 = time.perf_counter()
+        mc = mission_monte_carlo(sb, args.n, mod=mod, max_steps=args.steps)
+        wall = time.perf_counter() - t0
+        b = mc.batch
+        tm = b.timing
+        rate = b.steps_per_s
+        per_min = b.lanes / tm.wall * 60 if tm.wall else 0.0
+        print(f"  batch, checked: {b.lanes:,} missions x {b.steps:,} steps = "
+              f"{b.controller_steps:,} supervisor steps in {tm.wall:.1f} s of flight "
+              f"({wall:.1f} s with the draws, the plants' ZOH nodes and the verdict): "
+              f"{rate:,.0f} checked steps/s, {per_min:,.0f} missions/min, "
+              f"{rate / scalar:.0f}x the scalar; bit-exact {b.bit_exact}")
+        print(f"    time: C {tm.c:.1f} s ({tm.c / tm.wall:.0%} of the wall time), plant "
+              f"{tm.plant:.1f} s ({tm.plant / tm.wall:.0%}), replay {tm.replay:.1f} s in the "
+              f"second thread ({tm.replay / tm.wall:.0%}; the flight waited "
+              f"{tm.replay_wait:.1f} s for it)")
+        print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
+        _study, a, bb, _v = perturbed_family(sb, args.n)
+        plant = FamilyLanes(fam, args.n, a, bb, affine=c_affine(mod))
+        alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps)
+        print(f"  batch, C only (no reference): {alone.steps_per_s:,.0f} steps/s "
+              f"(C {alone.timing.c:.1f} s, plant {alone.timing.plant:.1f} s of "
+              f"{alone.timing.wall:.1f} s)")
+    print(f"  goal >= 1,000,000 checked steps/s: {rate:,.0f} "
+          f"({'met' if rate >= 1e6 else 'NOT met'})")
+    if b.steps >= 10_000 and b.lanes >= 1000:
+        print(f"  goal 1,000 missions of 10,000 steps in under a minute: {tm.wall:.1f} s for "
+              f"{b.lanes:,} ({'met' if tm.wall < 60 * b.lanes / 1000 else 'NOT met'})")
+    print(f"  ({_load()} at the end)")
+
+
+if __name__ == "__main__":
+    main()
