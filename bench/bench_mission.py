@@ -85,6 +85,11 @@ def main() -> None:
               f"{tm.plant:.1f} s ({tm.plant / tm.wall:.0%}), replay {tm.replay:.1f} s in the "
               f"second thread ({tm.replay / tm.wall:.0%}; the flight waited "
               f"{tm.replay_wait:.1f} s for it)")
+        idle = b.controller_steps / tm.cpu_bound if tm.cpu_bound else 0.0
+        print(f"    CPU time: flight thread {tm.cpu_flight:.1f} s, replay thread "
+              f"{tm.cpu_replay:.1f} s: on two idle cores about {idle:,.0f} checked steps/s "
+              f"and {tm.cpu_bound * 1000 / max(b.lanes, 1):.1f} s per 1,000 missions (the "
+              f"larger of the two; the machine's load makes the wall time longer)")
         print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
         _study, a, bb, _v = perturbed_family(sb, args.n)
         plant = FamilyLanes(fam, args.n, a, bb, affine=c_affine(mod))

@@ -83,13 +83,35 @@ class LaneFigures:
 
 @dataclass
 class Timing:
-    """Where the time went [s]: the whole run, the C, the plant, the reference's replay."""
+    """Where the time went [s].
+
+    Attributes
+    ----------
+    wall : float
+        The whole flight.
+    c, plant : float
+        Wall time in the C's calls and in the plant's.
+    replay : float
+        Wall time of the reference's replay (in its own thread, beside the flight).
+    replay_wait : float
+        Wall time the flight waited for the replay.
+    cpu_flight, cpu_replay : float
+        CPU time of the flight's thread and of the replay's (``time.thread_time``): on an
+        idle machine with two cores, the wall time is about the larger of the two.
+    """
 
     wall: float = 0.0
     c: float = 0.0
     plant: float = 0.0
     replay: float = 0.0
     replay_wait: float = 0.0
+    cpu_flight: float = 0.0
+    cpu_replay: float = 0.0
+
+    @property
+    def cpu_bound(self) -> float:
+        """The larger of the two threads' CPU times [s]."""
+        return max(self.cpu_flight, self.cpu_replay)
 
 
 @dataclass
@@ -227,7 +249,7 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     -------
     MissionBatch
     """
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.thread_time()
     ir = sb.ir
     sup = sb.config.supervisor
     assert sup is not None
@@ -260,9 +282,10 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
 
     def do_replay(rec: SupRecords, k0: int, nb: int, before: SupBatchState) -> None:
         assert ref is not None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         replay(ref, rec, layout, k0, nb, before, check)
         timing.replay += time.perf_counter() - t0
+        timing.cpu_replay += time.thread_time() - c0
 
     maxabs = np.zeros((len(rows), n))
     env_rows = list(rows.values())
@@ -358,6 +381,7 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
         pool.shutdown(wait=True)
     timing.c = c_lanes.seconds
     timing.wall = time.perf_counter() - t_start
+    timing.cpu_flight = time.thread_time() - cpu_start
     end_mode = c_lanes.state["mode"][:n].astype(np.int64)
     end_err = np.abs(last_y[i_speed] - uref[n_steps - 1]) if n_steps else np.zeros(n)
     figs = LaneFigures({s: maxabs[i] for i, s in enumerate(rows)}, pinned, bad_cmd,
