@@ -33,7 +33,7 @@ from cdmgen.config.core import load_config
 from cdmgen.report.mission_mc import mission_monte_carlo, perturbed_family
 from cdmgen.verify.mission import fly, load_supervisor
 from cdmgen.verify.mission_batch import fly_batch
-from cdmgen.verify.mission_lanes import FamilyLanes, c_affine
+from cdmgen.verify.mission_lanes import FamilyLanes
 from cdmgen.verify.mission_plant import plant_family
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,7 +92,7 @@ def main() -> None:
               f"larger of the two; the machine's load makes the wall time longer)")
         print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
         _study, a, bb, _v = perturbed_family(sb, args.n)
-        plant = FamilyLanes(fam, args.n, a, bb, affine=c_affine(mod))
+        plant = FamilyLanes.compiled(fam, args.n, mod, a, bb)
         alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps)
         print(f"  batch, C only (no reference): {alone.steps_per_s:,.0f} steps/s "
               f"(C {alone.timing.c:.1f} s, plant {alone.timing.plant:.1f} s of "

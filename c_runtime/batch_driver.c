@@ -176,6 +176,48 @@ void CDMGEN_FN(_batch_rows)(size_t n, int rows, int k, const double *m, int per_
     }
 }
 
+/* The interpolated plant step of cdmgen.verify.mission_lanes.FamilyLanes: out[i * n + l] =
+ * a + w[l] * b, with a and b the lanes-last row sums of name_batch_rows over base and slope
+ * (rows, k, n), each from the j = 0 product left to right; b * w rounded, then added to a
+ * (the order of the numpy twin: a; b; b *= w; a += b). k >= 1. */
+void CDMGEN_FN(_batch_blend)(size_t n, int rows, int k, const double *base,
+                             const double *slope, const double *w, const double *z,
+                             double *out);
+
+#define CDMGEN_CHUNK 256u
+
+void CDMGEN_FN(_batch_blend)(size_t n, int rows, int k, const double *base,
+                             const double *slope, const double *w, const double *z,
+                             double *out)
+{
+    double acc_a[CDMGEN_CHUNK], acc_b[CDMGEN_CHUNK];
+    int i, j;
+    size_t l0, q, m;
+    for (i = 0; i < rows && k > 0; ++i) {
+        const double *bi = base + (size_t)i * (size_t)k * n;
+        const double *si = slope + (size_t)i * (size_t)k * n;
+        for (l0 = 0u; l0 < n; l0 += CDMGEN_CHUNK) {
+            m = (n - l0 < CDMGEN_CHUNK) ? n - l0 : CDMGEN_CHUNK;
+            for (q = 0u; q < m; ++q) {
+                acc_a[q] = bi[l0 + q] * z[l0 + q];
+                acc_b[q] = si[l0 + q] * z[l0 + q];
+            }
+            for (j = 1; j < k; ++j) {
+                const double *restrict bij = bi + (size_t)j * n + l0;
+                const double *restrict sij = si + (size_t)j * n + l0;
+                const double *restrict zj = z + (size_t)j * n + l0;
+                for (q = 0u; q < m; ++q) {
+                    acc_a[q] = acc_a[q] + bij[q] * zj[q];
+                    acc_b[q] = acc_b[q] + sij[q] * zj[q];
+                }
+            }
+            for (q = 0u; q < m; ++q) {
+                out[(size_t)i * n + l0 + q] = acc_a[q] + acc_b[q] * w[l0 + q];
+            }
+        }
+    }
+}
+
 /* The float64 plants of the lanes: out[i * n + l] = sum_j m_l[i][j] z[j * n + l], summed left
  * to right from the j = 0 product (the order of cdmgen.verify.plant.affine), for rows i and
  * lanes l; m_l = m + l * lane_stride is lane l's row-major (rows x k) matrix (lane_stride 0:

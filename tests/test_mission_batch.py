@@ -34,7 +34,7 @@ from cdmgen.verify.envelope import judge
 from cdmgen.verify.mission import fly, load_supervisor
 from cdmgen.verify.mission_batch import fly_batch
 from cdmgen.verify.mission_flight import fly_mission
-from cdmgen.verify.mission_lanes import FamilyLanes, c_affine
+from cdmgen.verify.mission_lanes import FamilyLanes
 from cdmgen.verify.mission_plant import plant_family
 from cdmgen.verify.mission_state import ref_snapshot
 from cdmgen.verify.sup_lanes import SupRecords
@@ -160,7 +160,7 @@ def test_a_lane_of_the_batch_is_the_scalar_mission_bit_for_bit(which: str, dtype
     run = fly(sb, mod, fam, max_steps=steps)
     assert run.bit_exact and not run.failures, (run.first_mismatch, run.failures)
     a, b = _perturbed(sb, 3, [1])
-    mb = fly_batch(sb, mod, FamilyLanes(fam, 3, a, b, affine=c_affine(mod)), record=[0, 1, 2],
+    mb = fly_batch(sb, mod, FamilyLanes.compiled(fam, 3, mod, a, b), record=[0, 1, 2],
                    envelope_outputs=["theta"], max_steps=steps)
     assert mb.bit_exact, [mb.describe(int(la)) for la in mb.mismatched]
     assert mb.steps == run.steps == len(run.y)
@@ -194,7 +194,7 @@ def _tampered(sb: SupervisorBuild, mod: CModule, step: int, lane: int, how: str)
             rec.words[w, i, lane:lane + 1] = np.nextafter(val, np.float32(np.inf)).view(
                 np.uint32)
 
-    return fly_batch(sb, mod, FamilyLanes(fam, 6, affine=c_affine(mod)), max_steps=900,
+    return fly_batch(sb, mod, FamilyLanes.compiled(fam, 6, mod), max_steps=900,
                      tamper=tamper)
 
 
@@ -221,14 +221,15 @@ def test_one_ulp_in_one_record_is_located_at_its_lane_and_step(how: str, what: s
 
 def test_the_envelope_fails_the_lanes_that_leave_it(work: str) -> None:
     """A bound on |theta| below what some lanes reach, a pinned time below the nominal
-    flight's longest run at the d_lon limit, and a lane that diverges (A + 20 I): each lane that leaves is counted failed with what it broke, the worst
-    lane is the diverged one, and a lane within every bound completes."""
+    flight's longest run at the d_lon limit, and a lane that diverges (A + 20 I): each lane
+    that leaves is counted failed with what it broke, the worst lane is the diverged one,
+    and a lane within every bound completes."""
     sb = _sb()
     mod = _mod("lon", "float32", f"{work}/lon-float32")
     fam = plant_family(sb)
     a, b = _perturbed(sb, 4, [2], scale=1.25)
     a[:, 3] += 20.0 * np.eye(a.shape[2])        # every pole 20 rad/s to the right
-    mb = fly_batch(sb, mod, FamilyLanes(fam, 4, a, b, affine=c_affine(mod)),
+    mb = fly_batch(sb, mod, FamilyLanes.compiled(fam, 4, mod, a, b),
                    envelope_outputs=["theta"])
     assert mb.bit_exact
     sup = sb.config.supervisor

@@ -33,7 +33,7 @@ from ..verify.compile import CModule
 from ..verify.envelope import EnvelopeVerdict, bounds, judge
 from ..verify.mission import load_supervisor
 from ..verify.mission_batch import MissionBatch, fly_batch
-from ..verify.mission_lanes import FamilyLanes, c_affine
+from ..verify.mission_lanes import FamilyLanes
 from ..verify.mission_plant import plant_family
 from .page import Section, Table, num
 from .perturb import Study, perturbed_values, plan, plants
@@ -248,7 +248,7 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
     with tempfile.TemporaryDirectory(prefix="cdmgen-mission-mc-") as tmp:
         if mod is None:
             mod, _where = load_supervisor(sb, None, Path(tmp))
-        plant = FamilyLanes(fam, n, a, b, affine=c_affine(mod)) if n else None
+        plant = FamilyLanes.compiled(fam, n, mod, a, b) if n else None
         outputs: tuple[str, ...] = fam.outputs
         lim, _notes = bounds(sb, outputs)
         if plant is not None:

@@ -37,7 +37,7 @@ from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
 from .loop import Scenario
-from .mission_lanes import FamilyLanes, LanePlant, c_affine
+from .mission_lanes import FamilyLanes, LanePlant
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -189,7 +189,7 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
     ref = SupervisorReference(ir)
     st = ref.init()
     if plant is None:
-        plant = FamilyLanes(family, 1, affine=c_affine(mod))
+        plant = FamilyLanes.compiled(family, 1, mod)
     u_plant = np.zeros((len(family.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * ir.nu

@@ -97,6 +97,38 @@ def numpy_affine(m: Array, z: Array, out: Array) -> Array:
     return out
 
 
+#: ``blend(base, slope, w, z, out)``: ``out = base z + w (slope z)`` per lane (lanes last,
+#: ``base`` and ``slope`` (rows, k, N), ``w`` (N,)), in the order of :func:`numpy_blend`.
+Blend = Callable[[Array, Array, Array, Array, Array], Array]
+
+
+def numpy_blend(affine: Affine, base: Array, slope: Array, w: Array, z: Array, out: Array,
+                scratch: Array) -> Array:
+    """``a = base z; b = slope z; b *= w; a += b`` (each sum as :data:`Affine`)."""
+    affine(base, z, out)
+    affine(slope, z, scratch)
+    with np.errstate(all="ignore"):
+        scratch *= w
+        out += scratch
+    return out
+
+
+def c_blend(mod: CModule) -> Blend:
+    """:func:`numpy_blend` by the module's ``name_batch_blend`` in one pass (the same bits)."""
+    fn = getattr(mod.lib, f"{mod.name}_batch_blend")
+    f = mod.ffi.from_buffer
+
+    def blend(base: Array, slope: Array, w: Array, z: Array, out: Array) -> Array:
+        for a in (base, slope, w, z, out):
+            assert a.flags.c_contiguous
+        fn(z.shape[1], base.shape[0], base.shape[1], f("double[]", base),
+           f("double[]", slope), f("double[]", w), f("double[]", z),
+           f("double[]", out, require_writable=True))
+        return out
+
+    return blend
+
+
 def c_affine(mod: CModule) -> Affine:
     """:data:`Affine` by the compiled module's ``name_batch_rows`` (``batch_driver.c``).
 
@@ -134,11 +166,14 @@ class FamilyLanes:
     affine : callable, optional
         The fixed-order matrix products (:data:`Affine`): :func:`c_affine` of a compiled
         module (fast), by default :func:`numpy_affine` (the same bits).
+    blend : callable, optional
+        The interpolated step in one pass (:data:`Blend`, :func:`c_blend`; default
+        :func:`numpy_blend` with ``affine``: the same bits).
     """
 
     def __init__(self, family: PlantFamily, lanes: int, a: Array | None = None,
                  b: Array | None = None, x0: Array | None = None,
-                 affine: Affine | None = None) -> None:
+                 affine: Affine | None = None, blend: Blend | None = None) -> None:
         self.family = family
         self.states, self.inputs, self.outputs = family.states, family.inputs, family.outputs
         self.lanes = lanes
@@ -170,6 +205,7 @@ class FamilyLanes:
         self.nodes = nodes
         self._i_speed = family.states.index(SPEED)
         self._affine = affine or numpy_affine
+        self._blend = blend
         self._c = np.ascontiguousarray(family.c, dtype=float)
         self.x = np.zeros((n, lanes)) if x0 is None else np.array(x0, dtype=float, copy=True)
         self._z = np.zeros((n + mi, lanes))
@@ -179,6 +215,12 @@ class FamilyLanes:
         self._a = np.zeros((n, lanes))
         self._b = np.zeros((n, lanes))
         self.n, self.m = n, mi
+
+    @classmethod
+    def compiled(cls, family: PlantFamily, lanes: int, mod: CModule, a: Array | None = None,
+                 b: Array | None = None) -> FamilyLanes:
+        """The plant with its sums in a compiled module's batch driver (the same bits)."""
+        return cls(family, lanes, a, b, affine=c_affine(mod), blend=c_blend(mod))
 
     @property
     def description(self) -> str:
@@ -232,9 +274,10 @@ class FamilyLanes:
             z = self._z
             z[:n] = self.x
             z[n:] = u
-            self._affine(self._base, z, self._a)
-            if self.nodes.size > 1:
-                self._affine(self._slope, z, self._b)
-                self._b *= w
-                self._a += self._b
-            self.x = self._a.copy()
+            if self.nodes.size == 1:
+                self._affine(self._base, z, self._a)
+            elif self._blend is not None:
+                self._blend(self._base, self._slope, w, z, self._a)
+            else:
+                numpy_blend(self._affine, self._base, self._slope, w, z, self._a, self._b)
+            self.x, self._a = self._a, self.x
