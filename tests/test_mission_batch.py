@@ -262,8 +262,9 @@ def _mc_config(extra: str) -> SupervisorBuild:
 
 def test_the_monte_carlo_is_deterministic_and_its_requirement_can_fail(work: str) -> None:
     """mission_monte_carlo twice with the same seeds: the same draws and the same figures
-    bit for bit; with ``required: 1.0`` and a |theta| bound some missions exceed, it does
-    not pass and its verdict names the requirement NOT met and the failed lanes."""
+    bit for bit, also when flown in several batches of missions; with ``required: 1.0`` and
+    a |theta| bound some missions exceed, it does not pass and its verdict names the
+    requirement NOT met and the failed lanes."""
     from cdmgen.report.mission_mc import mission_monte_carlo
 
     sb = _mc_config("    envelope: {max_abs: {theta: 0.5}, required: 1.0}")
@@ -281,6 +282,16 @@ def test_the_monte_carlo_is_deterministic_and_its_requirement_can_fail(work: str
     line = a.verdict_line()
     assert "required 100.0%: NOT met" in line and "every lane bit-exact" in line
     assert a.failed_lines() and "|theta| reached" in a.failed_lines()[0]
+    from cdmgen.report import mission_mc as mmc
+
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(mmc, "CHUNK", 3)            # three batches of 3, 3 and 2 missions
+    try:
+        chunked = mission_monte_carlo(sb, 8, mod=mod)
+    finally:
+        monkey.undo()
+    assert _eq64(chunked.verdict.usage, a.verdict.usage) and chunked.batch.lanes == 8
+    assert chunked.batch.bit_exact and chunked.verdict.reasons == a.verdict.reasons
     loose = dataclasses.replace(a, verdict=judge(sb, a.batch, plant_family(sb).outputs,
                                                  EnvelopeSpec(max_abs=(("theta", 5.0),))))
     assert loose.passed and loose.verdict.share == 1.0

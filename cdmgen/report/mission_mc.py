@@ -32,7 +32,7 @@ from ..build_supervisor import SupervisorBuild
 from ..verify.compile import CModule
 from ..verify.envelope import EnvelopeVerdict, bounds, judge
 from ..verify.mission import load_supervisor
-from ..verify.mission_batch import MissionBatch, fly_batch
+from ..verify.mission_batch import MissionBatch, fly_batch, join
 from ..verify.mission_lanes import FamilyLanes
 from ..verify.mission_plant import plant_family
 from .page import Section, Table, num
@@ -43,6 +43,9 @@ Array = NDArray[np.float64]
 
 #: lanes named one by one in the text (the first that left the envelope, the worst first)
 SHOWN = 5
+#: missions flown per batch (their plants' ZOH tables and the records stay within memory:
+#: about 25 KB per mission for the R-50 family)
+CHUNK = 2048
 
 
 @dataclass
@@ -206,15 +209,19 @@ def condition_variants(sb: SupervisorBuild) -> list[Variant]:
     return out
 
 
+def _plants(variants: list[Variant], study: Study, draws: Array) -> tuple[Array, Array]:
+    """The perturbed continuous plants per condition and lane, (C, N, n, n) and (C, N, n, m)."""
+    ab = [plants(v, study, draws) for v in variants]
+    return np.stack([x[0] for x in ab]), np.stack([x[1] for x in ab])
+
+
 def perturbed_family(sb: SupervisorBuild, n: int) -> tuple[Study, Array, Array,
                                                              dict[str, Array]]:
     """The study, the perturbed plants per condition (C, N, ...) and the parameter values."""
     variants = condition_variants(sb)
     study = plan(sb.config, variants, n)
     draws = study.draws if study.perturbations else np.zeros((n, 0))
-    ab = [plants(v, study, draws) for v in variants]
-    a = np.stack([x[0] for x in ab])
-    b = np.stack([x[1] for x in ab])
+    a, b = _plants(variants, study, draws)
     values = perturbed_values(variants[0], study, draws) if study.perturbations else {}
     return study, a, b, values
 
@@ -242,20 +249,25 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
     assert sup is not None
     n = sup.mission.monte_carlo if n is None else n
     fam = plant_family(sb)
-    study, a, b, values = perturbed_family(sb, n)
+    variants = condition_variants(sb)
+    study = plan(sb.config, variants, n)
+    draws = study.draws if study.perturbations else np.zeros((n, 0))
+    values = perturbed_values(variants[0], study, draws) if study.perturbations else {}
     seeds = np.array([sb.config.report.seed * 1_000_003 + lane for lane in range(n)],
                      dtype=np.int64)
     with tempfile.TemporaryDirectory(prefix="cdmgen-mission-mc-") as tmp:
         if mod is None:
             mod, _where = load_supervisor(sb, None, Path(tmp))
-        plant = FamilyLanes.compiled(fam, n, mod, a, b) if n else None
         outputs: tuple[str, ...] = fam.outputs
         lim, _notes = bounds(sb, outputs)
-        if plant is not None:
-            mb = fly_batch(sb, mod, plant, envelope_outputs=[s for s, _b in lim],
-                           max_steps=max_steps, on_progress=on_progress)
-        else:
-            mb = _empty(sb, [s for s, _b in lim])
+        batches = []
+        for lo in range(0, n, CHUNK):
+            hi = min(n, lo + CHUNK)
+            a, b = _plants(variants, study, draws[lo:hi])
+            plant = FamilyLanes.compiled(fam, hi - lo, mod, a, b)
+            batches.append(fly_batch(sb, mod, plant, envelope_outputs=[s for s, _b in lim],
+                                     max_steps=max_steps, on_progress=on_progress))
+        mb = join(batches) if batches else _empty(sb, [s for s, _b in lim])
     verdict = judge(sb, mb, outputs)
     return MissionMonteCarlo(mb, verdict, study, values, seeds,
                              sup.mission.envelope.required, sb.ir.sample_time, sb.ir.initial)

@@ -390,3 +390,35 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     return MissionBatch(n, n_steps, ref is not None, check.first, check.what, check.detail,
                         figs, timing, plant.description, recorded,
                         ref.seen.copy() if ref is not None else np.zeros((ir.nt, 2), bool))
+
+
+def join(batches: Sequence[MissionBatch]) -> MissionBatch:
+    """Batches of the same mission, their lanes one after the other (figures, checks, time).
+
+    ``recorded`` is not joined (empty).
+    """
+    if len(batches) == 1:
+        return batches[0]
+    if not batches:
+        raise ValueError("no batch to join")
+    f = [b.figures for b in batches]
+
+    def cat(xs: Sequence[Any]) -> Any:
+        return np.concatenate(xs, axis=-1)
+
+    figs = LaneFigures({s: cat([x.max_abs[s] for x in f]) for s in f[0].max_abs},
+                       cat([x.pinned_steps for x in f]), cat([x.nonfinite_cmd for x in f]),
+                       cat([x.diverged for x in f]), cat([x.switches for x in f]),
+                       cat([x.end_mode for x in f]), cat([x.end_speed_error for x in f]))
+    tm = Timing()
+    for b in batches:
+        for k in ("wall", "c", "plant", "replay", "replay_wait", "cpu_flight", "cpu_replay"):
+            setattr(tm, k, getattr(tm, k) + getattr(b.timing, k))
+    seen = batches[0].seen.copy()
+    for b in batches[1:]:
+        seen |= b.seen
+    return MissionBatch(sum(b.lanes for b in batches), batches[0].steps,
+                        all(b.checked for b in batches), cat([b.first_step for b in batches]),
+                        [w for b in batches for w in b.first_what],
+                        [d for b in batches for d in b.detail], figs, tm, batches[0].plant,
+                        {}, seen)
