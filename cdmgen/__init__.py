@@ -13,21 +13,31 @@ The public API is what this package names (python-control style)::
     r = cdmgen.verify(b); r.passed
 
 :func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report`,
-:func:`mission_monte_carlo` and the :class:`Design` and :class:`Build` they return;
-:class:`ConfigError` (bad input) and :class:`CheckFailed` (a check failed). Nothing else is
-promised. The command line (``cdmgen --help``) is a thin layer over the same functions;
-README.md documents both.
+:func:`trim`, :func:`mission_monte_carlo` and the :class:`Design` and :class:`Build` they
+return; :class:`ConfigError` (bad input) and :class:`CheckFailed` (a check failed). Nothing
+else is promised. The command line (``cdmgen --help``) is a thin layer over the same
+functions; README.md documents both.
 """
-
-__version__ = "0.1.0"
 
 import sys
 import types
 
-from .api import Build, Design, build, design, mission_monte_carlo, pil, report, verify, wcet
+from .api import (
+    Build,
+    Design,
+    build,
+    design,
+    mission_monte_carlo,
+    pil,
+    report,
+    trim,
+    verify,
+    wcet,
+)
 from .errors import CdmgenError, CheckFailed, ConfigError
+from .version import __version__
 
-_API = frozenset({"build", "design", "pil", "report", "verify", "wcet"})
+_API = frozenset({"build", "design", "pil", "report", "trim", "verify", "wcet"})
 
 
 class _Package(types.ModuleType):
@@ -47,4 +57,4 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 __all__ = ["Build", "CdmgenError", "CheckFailed", "ConfigError", "Design", "__version__",
-           "build", "design", "mission_monte_carlo", "pil", "report", "verify", "wcet"]
+           "build", "design", "mission_monte_carlo", "pil", "report", "trim", "verify", "wcet"]

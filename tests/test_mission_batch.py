@@ -301,7 +301,7 @@ def test_the_monte_carlo_is_deterministic_and_its_requirement_can_fail(work: str
     ("    envelope: {required: 1.5}", "supervisor.mission.envelope.required"),
     ("    envelope: {pinned: -1}", "supervisor.mission.envelope.pinned"),
     ("    envelope: {max_abs: {theta: 0}}", "supervisor.mission.envelope.max_abs.theta"),
-    ("    envelope: {bounds: 1}", "supervisor.mission.envelope"),
+    ("    envelope: {bounds: 1}", "supervisor.mission.envelope.bounds"),
     ("    monte_carlo: -3", "supervisor.mission.monte_carlo"),
 ])
 def test_envelope_config_errors_name_file_line_key(extra: str, key: str) -> None:
@@ -320,3 +320,71 @@ def test_an_envelope_bound_on_an_output_the_plant_lacks_is_located() -> None:
         mission_monte_carlo(sb, 2, max_steps=10)
     assert ei.value.key == "supervisor.mission.envelope.max_abs.psi"
     assert "not an output of the mission plant" in str(ei.value)
+
+
+# ------------------------------------------------------------- servos, sensors and gusts
+
+ENV = ("verify: {duration: 8, doublet: {start: 1, width: 3, amplitude: 1},\n"
+       "  actuators: {d_lon: {bandwidth: 60, damping: 0.7, rate_limit: 10}},\n"
+       "  sensors: {u: {noise_std: 0.1}, theta: {delay: 0.01, noise_std: 0.0005}},\n"
+       "  turbulence: {model: dryden, intensity: light, seed: 18}}")
+
+
+@functools.cache
+def _sb_env() -> SupervisorBuild:
+    old = "verify: {duration: 8, doublet: {start: 1, width: 3, amplitude: 1}}"
+    assert old in TEXT
+    return build_supervisor(loads_config(TEXT.replace(old, ENV), CFG.name))
+
+
+def test_with_servos_sensors_and_gusts_a_lane_is_the_scalar_mission(work: str) -> None:
+    """verify.actuators (rate limited: ten sub-steps a frame), verify.sensors (noise, one
+    frame of delay) and verify.turbulence on the mission: the supervisor's C is the same;
+    lanes 0 and 2 of a batch (nominal plant, lane seed 0) equal ``fly`` (the C and the scalar
+    reference in lockstep, on the config's one-lane plant side) and the reference flight
+    ``fly_mission`` bit for bit over the whole mission; a nominal lane with another seed
+    (other noise and gusts) and a perturbed lane fly otherwise; every lane bit-exact."""
+    from cdmgen.verify.mission_envlanes import EnvLanes, mission_lanes
+
+    sb = _sb_env()
+    assert sb.ir.sha256 == _sb().ir.sha256        # the plant side is not in the C
+    mod = _mod("lon", "float32", f"{work}/lon-float32")
+    fam = plant_family(sb)
+    run = fly(sb, mod, fam)
+    assert run.bit_exact and not run.failures, (run.first_mismatch, run.failures)
+    a, b = _perturbed(sb, 4, [1])
+    plant, sensors = mission_lanes(sb, fam, 4, a, b, [0, 5, 0, 7], mod)
+    assert isinstance(plant, EnvLanes) and sensors is not None
+    assert "servos as plant states, rate limited over 10 sub-steps" in plant.description
+    mb = fly_batch(sb, mod, plant, sensors=sensors, record=[0, 1, 2, 3],
+                   envelope_outputs=["theta"])
+    assert mb.bit_exact, [mb.describe(int(la)) for la in mb.mismatched]
+    assert mb.steps == run.steps == len(run.y) == 4500
+    y, cmd = np.array(run.y), np.array(run.cmd)
+    for j in (0, 2):
+        assert _eq64(mb.recorded["y"][:, :, j], y)
+        assert _eq64(mb.recorded["cmd"][:, :, j], cmd)
+        assert np.array_equal(mb.recorded["mode"][:, j], np.array(run.modes))
+    for j in (1, 3):
+        assert not _eq64(mb.recorded["y"][:, :, j], y)
+    fl = fly_mission(sb)
+    assert _eq64(np.array(fl.y), y) and _eq64(np.array(fl.cmd), cmd)
+
+
+def test_the_monte_carlo_with_sensors_and_gusts_is_deterministic(work: str) -> None:
+    """The same seeds, the same figures bit for bit; each lane its own noise and gusts (two
+    lanes never fly the same trajectory); every lane bit-exact."""
+    from cdmgen.report.mission_mc import mission_monte_carlo
+
+    sb = _sb_env()
+    mod = _mod("lon", "float32", f"{work}/lon-float32")
+    a = mission_monte_carlo(sb, 4, mod=mod, max_steps=1500)
+    b = mission_monte_carlo(sb, 4, mod=mod, max_steps=1500)
+    assert a.batch.bit_exact and b.batch.bit_exact
+    assert "Dryden gusts" in a.batch.plant
+    for fa, fb in ((a.batch.figures.max_abs["theta"], b.batch.figures.max_abs["theta"]),
+                   (a.batch.figures.end_speed_error, b.batch.figures.end_speed_error),
+                   (a.verdict.usage, b.verdict.usage)):
+        assert _eq64(fa, fb)
+    err = a.batch.figures.end_speed_error
+    assert len(set(err.tolist())) == 4

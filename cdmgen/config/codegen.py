@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .environment import EnvironmentSpec, parse_environment
 from .schema import Node
 
 DISCRETE_METHODS = ("tustin", "zoh", "matched")
@@ -175,6 +176,9 @@ class VerifySpec:
     coupled_perturbations : tuple of (str, float) or None
         Relative perturbations whose corners the coupled-model check closes (eigenvalues
         only, no simulation); default: ``perturbations``.
+    environment : EnvironmentSpec
+        ``actuators``, ``sensors`` and ``turbulence`` of every closed loop (none by
+        default: ideal servos and sensors, calm air).
     """
 
     duration: float = 60.0
@@ -189,6 +193,7 @@ class VerifySpec:
     expected: tuple[tuple[str, tuple[str, ...]], ...] = ()
     given: frozenset[str] = frozenset()
     coupled_perturbations: tuple[tuple[str, float], ...] | None = None
+    environment: EnvironmentSpec = field(default_factory=EnvironmentSpec)
 
     def expects(self, key: str, outcome: str) -> bool:
         """True when the config declares ``outcome`` expected for scenario ``key``."""
@@ -234,7 +239,7 @@ def parse_report(node: Node | None) -> ReportSpec:
     """Read the ``report`` section."""
     if node is None:
         return ReportSpec()
-    node.mapping(("compare", "perturbations", "absolute", "monte_carlo", "seed"))
+    node.mapping()
     cmp_node = node.child("compare")
     compare: tuple[str, ...] = ()
     if cmp_node is not None:
@@ -266,7 +271,7 @@ def parse_realize(node: Node | None) -> RealizeSpec:
     """Read the ``realize`` section."""
     if node is None:
         return RealizeSpec()
-    node.mapping(("derivatives", "derivative_filter"))
+    node.mapping()
     pairs: list[tuple[str, str]] = []
     d = node.child("derivatives")
     if d is not None:
@@ -285,7 +290,7 @@ def parse_discretization(node: Node | None) -> DiscretizationSpec:
     """Read the ``discretization`` section."""
     if node is None:
         return DiscretizationSpec()
-    node.mapping(("method", "sample_time", "prewarp", "computation_delay"))
+    node.mapping()
     m = node.child("method")
     ts = node.child("sample_time")
     pw = node.child("prewarp")
@@ -310,8 +315,7 @@ def parse_codegen(node: Node | None) -> CodegenSpec:
     """Read the ``codegen`` section."""
     if node is None:
         return CodegenSpec()
-    node.mapping(("dtype", "limits", "anti_windup", "tracking_time", "nan_policy",
-                  "selftest_steps"))
+    node.mapping()
     dt = node.child("dtype")
     lim = node.child("limits")
     aw = node.child("anti_windup")
@@ -343,8 +347,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     """Read the ``verify`` section; :attr:`VerifySpec.given` records the keys it sets."""
     if node is None:
         return VerifySpec()
-    node.mapping(("duration", "doublet", "disturbance", "perturbations", "saturation_step",
-                  "random_steps", "seed", "faults", "expected", "coupled_perturbations"))
+    node.mapping()
     base = VerifySpec()
     given: set[str] = set()
     dur = node.child("duration")
@@ -356,7 +359,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     doublet = base.doublet
     dn = node.child("doublet")
     if dn is not None:
-        dn.mapping(("start", "width", "amplitude"))
+        dn.mapping()
         given.update(f"doublet.{k}" for k in ("start", "width", "amplitude") if dn.has(k))
         doublet = DoubletSpec(
             start=dn.req("start").number(nonnegative=True) if dn.has("start") else 2.0,
@@ -365,7 +368,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     dist = base.disturbance
     di = node.child("disturbance")
     if di is not None:
-        di.mapping(("time", "area", "width", "input"))
+        di.mapping()
         given.update(f"disturbance.{k}" for k in ("time", "area", "width") if di.has(k))
         dist = DisturbanceSpec(
             time=di.req("time").number(nonnegative=True) if di.has("time") else 35.0,
@@ -376,7 +379,7 @@ def parse_verify(node: Node | None) -> VerifySpec:
     fn = node.child("faults")
     if fn is not None:
         keys = ("dropout_at", "dropout_length", "stuck_at", "stuck_length")
-        fn.mapping(keys)
+        fn.mapping()
         given.update(f"faults.{k}" for k in keys if fn.has(k))
         vals = {k: (fn.req(k).number(positive=k.endswith("length"), nonnegative=True)
                     if fn.has(k) else getattr(faults, k)) for k in keys}
@@ -416,14 +419,14 @@ def parse_verify(node: Node | None) -> VerifySpec:
                       else base.random_steps,
                       seed=sd.integer(minimum=0, maximum=2**63) if sd else base.seed,
                       faults=faults, expected=tuple(expected), given=frozenset(given),
-                      coupled_perturbations=coupled)
+                      coupled_perturbations=coupled, environment=parse_environment(node))
 
 
 def parse_target(node: Node | None) -> TargetSpec:
     """Read the ``target`` section."""
     if node is None:
         return TargetSpec()
-    node.mapping(("cpu_hz", "rate_hz", "cflags"))
+    node.mapping()
     c = node.child("cpu_hz")
     r = node.child("rate_hz")
     f = node.child("cflags")

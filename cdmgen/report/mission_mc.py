@@ -7,9 +7,10 @@ step, bit for bit. The perturbations are the report's (``report.perturbations`` 
 ``report.absolute``, default ``verify.perturbations``: :func:`cdmgen.report.perturb.plan`,
 seeded by ``report.seed``), drawn once per mission and applied to every flight condition's
 plant alike (the same vehicle at every speed); each lane's mission plant is then the
-conditions' perturbed plants interpolated in speed (:class:`~cdmgen.verify.mission_lanes.
-FamilyLanes`). Each lane also carries its own seed (``report.seed`` and the lane), for the
-noise and gust streams of the sensor and turbulence models of the mission plant.
+conditions' perturbed plants interpolated in speed, with the config's servos, gusts and
+sensors (:func:`cdmgen.verify.mission_envlanes.mission_lanes`). Each lane also carries its
+own seed (``report.seed * 1000003 + lane``): its noise and gust streams
+(``verify.sensors``, ``verify.turbulence``).
 
 The verdict (:func:`cdmgen.verify.envelope.judge`): the share of missions completed within
 the envelope (``supervisor.mission.envelope``), every lane that left it with what it
@@ -33,7 +34,7 @@ from ..verify.compile import CModule
 from ..verify.envelope import EnvelopeVerdict, bounds, judge
 from ..verify.mission import load_supervisor
 from ..verify.mission_batch import MissionBatch, fly_batch, join
-from ..verify.mission_lanes import FamilyLanes
+from ..verify.mission_envlanes import mission_lanes
 from ..verify.mission_plant import plant_family
 from .page import Section, Table, num
 from .perturb import Study, perturbed_values, plan, plants
@@ -264,9 +265,11 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
         for lo in range(0, n, CHUNK):
             hi = min(n, lo + CHUNK)
             a, b = _plants(variants, study, draws[lo:hi])
-            plant = FamilyLanes.compiled(fam, hi - lo, mod, a, b)
+            plant, sensors = mission_lanes(sb, fam, hi - lo, a, b,
+                                           [int(x) for x in seeds[lo:hi]], mod)
             batches.append(fly_batch(sb, mod, plant, envelope_outputs=[s for s, _b in lim],
-                                     max_steps=max_steps, on_progress=on_progress))
+                                     max_steps=max_steps, sensors=sensors,
+                                     on_progress=on_progress))
         mb = join(batches) if batches else _empty(sb, [s for s, _b in lim])
     verdict = judge(sb, mb, outputs)
     return MissionMonteCarlo(mb, verdict, study, values, seeds,

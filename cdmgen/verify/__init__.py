@@ -19,26 +19,28 @@ from numpy.typing import NDArray
 
 from ..build import BuildResult, plant_indices
 from ..codegen.discretize import sampled_data_check
-from ..codegen.ir import ControllerIR
 from ..codegen.lower import rounded
 from ..codegen.sizing import linear_run, nominal_inputs
 from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
 from .coupled import CoupledCheck, coupled_check, format_coupled
+from .environment import resolve
 from .loop import Scenario, Trace
 from .oracle import OracleResult, check_oracle, not_checked
 from .scenarios import (
     STUCK_RESOLUTION,
     build_scenarios,
-    recovery_time,
     scenario_key,
     tracked_output,
 )
+from .stuck import longest_recoverable, longest_stuck, recovery_time, stuck_trials
+from .tolerance import Tolerance, tolerance
 
 Array = NDArray[np.float64]
 
-__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated", "verify"]
+__all__ = ["ScenarioResult", "VerifyResult", "format_report", "load_generated",
+           "longest_recoverable", "loop_tolerance", "stuck_trials", "verify"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,8 @@ class VerifyResult:
     jitter: tuple[JitterPoint, ...] = ()
     tracked_unit: str = ""   # unit of the tracked output (plant.units; '' when not given)
     coupled: CoupledCheck | None = None
+    tolerance: Tolerance | None = None
+    environment: dict[str, Any] | None = None   # the plant side's servos, sensors, gusts
 
     @property
     def ok(self) -> bool:
@@ -134,6 +138,46 @@ class VerifyResult:
     def text(self) -> str:
         """The table ``cdmgen verify`` prints."""
         return format_report(self)
+
+    def to_json(self) -> dict[str, Any]:
+        """``cdmgen verify --json``: machine-readable results (non-finite numbers as text).
+
+        Keys: ``passed``, ``name``, ``dtype``, ``source``, ``selftest``, ``scenarios`` (a
+        list of {name, steps, bit_exact, first_mismatch, figures, failure, expected}),
+        ``oracle``, ``tolerance``, ``jitter``, ``coupled``, ``environment`` (``actuators``,
+        ``sensors``, ``turbulence``; null without them) and ``notes``.
+        """
+        o = self.oracle
+        c = self.coupled
+        return {
+            "passed": self.passed, "name": self.name, "dtype": self.dtype,
+            "source": self.source,
+            "selftest": {"code": self.selftest, "passed": self.selftest == 0},
+            "scenarios": [{"name": sc.name, "steps": sc.steps, "bit_exact": sc.bit_exact,
+                           "first_mismatch": sc.first_mismatch,
+                           "figures": {k: _jnum(v) for k, v in sc.figures.items()},
+                           "failure": sc.failure, "expected": sc.expected}
+                          for sc in self.scenarios],
+            "oracle": {"passed": o.passed, "output": o.output, "deviation": _jnum(o.deviation),
+                       "tolerance": _jnum(o.tolerance), "order": _jnum(o.order),
+                       "skipped": o.skipped},
+            "tolerance": None if self.tolerance is None else self.tolerance.to_json(),
+            "jitter": [{"factor": j.factor, "stable": j.stable,
+                        "spectral_radius": _jnum(j.spectral_radius),
+                        "least_damping": _jnum(j.least_damping)} for j in self.jitter],
+            "coupled": None if c is None else {
+                "model": c.model, "stable": c.stable, "sampled_stable": c.sampled_stable,
+                "least_damping": _jnum(c.least_damping),
+                "spectral_radius": _jnum(c.spectral_radius), "corners": c.corners},
+            "environment": self.environment,
+            "notes": list(self.notes),
+        }
+
+
+def _jnum(x: float) -> float | str:
+    """A JSON number, or its text for a non-finite one (``inf``, ``nan``)."""
+    x = float(x)
+    return x if math.isfinite(x) else str(x)
 
 
 def load_generated(res: BuildResult, src_dir: Path | None, work: Path
@@ -281,6 +325,7 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
         ``src_dir`` holds the C of another IR.
     """
     ir = res.ir
+    env = resolve(res)        # bad verify.actuators / sensors / turbulence: exit 2 at once
     with tempfile.TemporaryDirectory(prefix="cdmgen-verify-") as tmp:
         mod, where = load_generated(res, src_dir, Path(tmp))
         selftest = int(mod.func("selftest")())
@@ -321,7 +366,16 @@ def verify(res: BuildResult, src_dir: Path | None = None) -> VerifyResult:
         oracle = not_checked(res.controller.tracked, f"{type(err).__name__}: {err}")
     return VerifyResult(ir.name, ir.dtype, where, selftest, tuple(results), oracle,
                         tuple(notes), jitter_study(res),
-                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res))
+                        res.design.plant.units.get(tracked_output(res), ""), coupled_check(res),
+                        loop_tolerance(res), None if env is None else env.labels)
+
+
+def loop_tolerance(res: BuildResult) -> Tolerance:
+    """The servo and delay tolerance of a build's sampled-data loop (:mod:`.tolerance`)."""
+    u_idx, y_idx = plant_indices(res.design, res.controller)
+    return tolerance(res.design.plant.matrices(), u_idx, y_idx,
+                     rounded(res.discrete, res.ir.dtype), len(res.controller.ref),
+                     res.config.discretization.computation_delay)
 
 
 def jitter_study(res: BuildResult, factors: tuple[float, ...] = JITTER_FACTORS
@@ -403,65 +457,12 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
                 figs["release_recovery_no_aw_s"]):
             aw = {m * step: g[0] for m, g in enumerate(
                 run_scenarios(None, res.ir, trials, u_idx, y_idx, t, delay))}
-            figs["recoverable_s"] = _longest(trials, list(aw.values()), step, iy, band, t)
-            figs["recoverable_no_aw_s"] = _longest(trials, list(no_aw.values()), step, iy,
+            figs["recoverable_s"] = longest_stuck(trials, list(aw.values()), step, iy, band, t)
+            figs["recoverable_no_aw_s"] = longest_stuck(trials, list(no_aw.values()), step, iy,
                                                    band, t)
         if runs is not None:
             runs.update({"no_aw": tr0, "step": step, "aw_trials": aw, "no_aw_trials": no_aw})
     return figs
-
-
-def stuck_trials(sc: Scenario, t: float, resolution: float = 0.25
-                 ) -> tuple[int, list[Scenario]]:
-    """The candidate stuck times of a stuck-actuator scenario (same start and value).
-
-    Returns
-    -------
-    (int, list of Scenario)
-        ``step``: the candidates are stuck for ``m * step`` steps, m = 0, 1, ..., up to the
-        scenario's own stuck time (rounded down); and the candidate scenarios, in that order.
-    """
-    k0, k1 = sc.window
-    (value,) = sc.stuck[k0].values()
-    step = max(1, round(resolution / t))
-    hi = (k1 - k0) // step
-    return step, [replace(sc, stuck={k: {0: value} for k in range(k0, k0 + m * step)},
-                          window=(k0, k0 + m * step)) for m in range(hi + 1)]
-
-
-def _longest(trials: list[Scenario], traces: list[Trace], step: int, iy: int, band: float,
-             t: float) -> float:
-    """Bisection over the candidates' runs: the longest stuck time [s] recovered from."""
-    table = {}
-    for m, (trial, tr) in enumerate(zip(trials, traces, strict=True)):
-        err = tr.y[:, iy] - trial.ref[:, 0]
-        table[m * step] = bool(np.all(np.isfinite(err))) and math.isfinite(
-            recovery_time(err, trial.window[1], band, t))
-    lo, hi = 0, len(trials) - 1     # in units of `step`
-    if table[hi * step]:
-        return hi * step * t
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if table[mid * step]:
-            lo = mid
-        else:
-            hi = mid
-    return lo * step * t
-
-
-def longest_recoverable(ir: ControllerIR, sc: Scenario, u_idx: list[int], y_idx: list[int],
-                         delay: bool, iy: int, band: float, resolution: float = 0.25
-                         ) -> float:
-    """The longest time [s] stuck after which the loop is back within ``band`` by the end.
-
-    Bisection on the stuck duration (same start and value as ``sc``) with the reference
-    interpreter; 0 when even ``resolution`` seconds stuck is not recovered.
-    """
-    t = ir.sample_time
-    # every candidate duration at once, one batch lane each; the bisection then reads them
-    step, trials = stuck_trials(sc, t, resolution)
-    runs = run_scenarios(None, ir, trials, u_idx, y_idx, t, delay)
-    return _longest(trials, [tr for tr, _cmp in runs], step, iy, band, t)
 
 
 def _secs(x: float) -> str:
@@ -525,6 +526,8 @@ def format_report(vr: VerifyResult) -> str:
             for j in vr.jitter))
     if vr.coupled is not None:
         lines += format_coupled(vr.coupled)
+    if vr.tolerance is not None:
+        lines.append("  " + vr.tolerance.text())
     for n in vr.notes:
         lines.append(f"  note: {n}")
     why = [f"{s.name}: {s.failure}" for s in vr.scenarios if s.failure]

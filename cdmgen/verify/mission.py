@@ -36,8 +36,12 @@ from ..codegen.supervisor_ref import SupervisorReference, SupState
 from ..errors import CheckFailed, ConfigError
 from .batch import run_scenarios
 from .compile import CModule, load
+from .environment import resolve
 from .loop import Scenario
-from .mission_lanes import FamilyLanes, LanePlant
+from .mission_batch import Sensors
+from .mission_env import mission_environment
+from .mission_envlanes import mission_lanes
+from .mission_lanes import LanePlant
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -148,12 +152,13 @@ def _exact_possible(ref: SupervisorReference, st: SupState, dst: int, v: list[An
 
 
 def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
-        plant: LanePlant | None = None, max_steps: int | None = None) -> _Run:
+        plant: LanePlant | None = None, max_steps: int | None = None,
+        sensors: Sensors | None = None) -> _Run:
     """The mission with the C driving the plant and the reference in lockstep.
 
-    ``plant`` is one lane of a mission plant (default: the family's,
-    :class:`~cdmgen.verify.mission_lanes.FamilyLanes`); the batch mission flies N lanes of
-    the same. ``max_steps``: only the mission's first steps.
+    ``plant`` is one lane of a mission plant and ``sensors`` its sensors (default: the
+    config's, :func:`~cdmgen.verify.mission_envlanes.mission_lanes`); the batch mission flies
+    N lanes of the same. ``max_steps``: only the mission's first steps.
     """
     ir = sb.ir
     sup = sb.config.supervisor
@@ -189,7 +194,7 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
     ref = SupervisorReference(ir)
     st = ref.init()
     if plant is None:
-        plant = FamilyLanes.compiled(family, 1, mod)
+        plant, sensors = mission_lanes(sb, family, 1, mod=mod)
     u_plant = np.zeros((len(family.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * ir.nu
@@ -200,7 +205,9 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
     since = -1  # steps since the last switch (-1: none yet)
     for k in range(n):
         y = plant.output()[:, 0]
-        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        # servos, sensors and gusts on the plant side (verify.actuators ...)
+        sensed = None if sensors is None else sensors(k, y[y_idx][:, None])[:, 0]
+        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f, sensed)
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
         for i, v in enumerate(meas):
@@ -313,8 +320,9 @@ def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
         plant = res.design.plant.matrices()
         v = res.config.verify
         k_reset = round((v.doublet.start + 1.5 * v.doublet.width) / res.ir.sample_time)
-        chosen = [Scenario(NOMINAL[0], plant, ref, dist),
-                  Scenario(NOMINAL[1], plant, ref, dist, reset_at=(k_reset,))]
+        env = resolve(res, strict=False)
+        chosen = [Scenario(NOMINAL[0], plant, ref, dist, env=env),
+                  Scenario(NOMINAL[1], plant, ref, dist, reset_at=(k_reset,), env=env)]
         u_idx, y_idx = plant_indices(res.design, res.controller)
         runs = run_scenarios(mod, res.ir, chosen, u_idx, y_idx, res.ir.sample_time,
                              res.config.discretization.computation_delay)
@@ -396,7 +404,14 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode), rate_limit=run.rate)
+                         tuple(per_mode), rate_limit=run.rate,
+                         environment=_environment_labels(sb))
+
+
+def _environment_labels(sb: SupervisorBuild) -> dict[str, Any] | None:
+    """The servos, sensors and gusts of the mission (one verify section for every mode)."""
+    env = mission_environment(sb, plant_family(sb))
+    return None if env is None else env.labels
 
 
 __all__ = ["MissionResult", "Switch", "c_snapshot", "fly", "mission_failures", "ref_snapshot",

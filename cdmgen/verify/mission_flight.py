@@ -16,7 +16,9 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
-from .mission_lanes import FamilyLanes, LanePlant
+from .mission_batch import Sensors
+from .mission_envlanes import mission_lanes
+from .mission_lanes import LanePlant
 from .mission_plant import (
     SPEED,
     failure_windows,
@@ -62,12 +64,13 @@ class MissionFlight:
 
 
 def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
-                board: BoardStep | None = None, plant: LanePlant | None = None
-                ) -> MissionFlight:
+                board: BoardStep | None = None, plant: LanePlant | None = None,
+                sensors: Sensors | None = None) -> MissionFlight:
     """The config's mission, closed loop, as ``cdmgen verify`` flies it.
 
-    The plant (one lane of :class:`~cdmgen.verify.mission_lanes.FamilyLanes` unless
-    ``plant`` is given) is driven by ``board``'s commands when one is given (its commands
+    The plant and its sensors (one lane of the config's mission plant,
+    :func:`~cdmgen.verify.mission_envlanes.mission_lanes`, unless ``plant`` is given) are
+    driven by ``board``'s commands when one is given (its commands
     and state compared with the reference's, bit for bit, at every step), else by the
     reference's.
     """
@@ -89,14 +92,16 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     ref = SupervisorReference(ir)
     st = ref.init()
     if plant is None:
-        plant = FamilyLanes(fam, 1)
+        plant, sensors = mission_lanes(sb, fam, 1)
     u = np.zeros((len(fam.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * sb.ir.nu
     out = MissionFlight()
     for k in range(n):
         y = plant.output()[:, 0]
-        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
+        # servos, sensors and gusts on the plant side (verify.actuators ...)
+        sensed = None if sensors is None else sensors(k, y[y_idx][:, None])[:, 0]
+        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f, sensed)
         out.states.append(copy_state(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
         before = st.mode

@@ -26,7 +26,9 @@ from ..codegen.sizing import doublet, nominal_inputs, times
 from ..errors import DesignError
 from ..plant.core import PlantMatrices
 from ..plant.core import build as build_plant
+from .environment import resolve
 from .loop import RefController, Scenario, simulate
+from .stuck import longest_recoverable, recovery_time
 
 Array = NDArray[np.float64]
 
@@ -102,15 +104,6 @@ def _unlimited64(res: BuildResult) -> ControllerIR:
         replace(c, low=None, high=None, aw_gain=None) for c in res.ir.commands),
         anti_windup="none", selftest_inputs=(), selftest_outputs=(), selftest_states=(),
         selftest_fresh=(), constants=(), _hash="")
-
-
-def recovery_time(dev: Array, start: int, band: float, t: float) -> float:
-    """Time [s] from ``start`` until ``|dev|`` stays within ``band`` (inf if never)."""
-    outside = np.nonzero(~(np.abs(dev[start:]) <= band))[0]
-    if outside.size == 0:
-        return 0.0
-    last = int(outside[-1]) + 1
-    return math.inf if start + last >= dev.size else last * t
 
 
 def _saturation_scenario(res: BuildResult, amp: float) -> Scenario:
@@ -224,7 +217,35 @@ def build_scenarios(res: BuildResult) -> tuple[list[Scenario], list[str]]:
                         np.zeros((n, len(res.design.plant.inputs))), corrupt=corrupt,
                         note=f"seed {v.seed}: {len(corrupt)} corrupted samples (NaN, +/-Inf, "
                              "huge, subnormal, noise)"))
+    env = resolve(res)
+    if env is not None:   # the servos, sensors and gusts on the plant side of every scenario
+        out = [replace(sc, env=env) for sc in out]
+        notes.append(environment_note(env.labels))
     return out, notes
+
+
+def environment_note(labels: dict[str, object]) -> str:
+    """One line naming the servos, sensors and gusts of the loops (verify's notes)."""
+    parts = []
+    acts = labels.get("actuators") or {}
+    assert isinstance(acts, dict)
+    if acts:
+        parts.append("servos " + ", ".join(
+            f"{k} {a['bandwidth_rad_s']:g} rad/s zeta {a['damping']:g}"
+            + (f" rate {a['rate_limit']:g}/s" if a["rate_limit"] is not None else "")
+            for k, a in acts.items()))
+    sens = labels.get("sensors") or {}
+    assert isinstance(sens, dict)
+    if sens:
+        parts.append("sensors " + ", ".join(
+            f"{k} (" + ", ".join(f"{n} {val:g}" for n, val in s.items()
+                                 if n != "delay_frames" and val) + ")"
+            for k, s in sens.items()))
+    turb = labels.get("turbulence")
+    if isinstance(turb, dict):
+        parts.append(f"Dryden {turb['intensity']} turbulence (at {turb['speed_ft_s']:.3g} "
+                     f"ft/s, {turb['altitude_ft']:g} ft, seed {turb['seed']})")
+    return "plant side: " + "; ".join(parts) + " (verify.actuators / sensors / turbulence)"
 
 
 STUCK_RESOLUTION = 1 / 40  # of the doublet width: the step of the stuck-time search
@@ -237,8 +258,6 @@ def stuck_length(res: BuildResult) -> float:
     longest stuck time it recovers from (to 1/40 of the doublet width; at least that
     much, which then shows the loop lost).
     """
-    from . import longest_recoverable
-
     v = res.config.verify
     if v.faults.stuck_length is not None:
         return v.faults.stuck_length
