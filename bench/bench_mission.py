@@ -33,7 +33,7 @@ from cdmgen.config.core import load_config
 from cdmgen.report.mission_mc import mission_monte_carlo, perturbed_family
 from cdmgen.verify.mission import fly, load_supervisor
 from cdmgen.verify.mission_batch import fly_batch
-from cdmgen.verify.mission_lanes import FamilyLanes
+from cdmgen.verify.mission_envlanes import mission_lanes
 from cdmgen.verify.mission_plant import plant_family
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -62,6 +62,7 @@ def main() -> None:
     print(f"The Monte Carlo of {sb.ir.name}'s mission with the supervisor's C in the loop "
           f"({len(sb.ir.modes)} modes, {sb.ir.nx} controller states, {sb.ir.nu} commands; "
           f"{_load()})")
+    print(f"  plant: {mission_lanes(sb, fam, 1)[0].description}")
     with tempfile.TemporaryDirectory() as tmp:
         mod, _ = load_supervisor(sb, None, Path(tmp))
         t0 = time.perf_counter()
@@ -92,8 +93,9 @@ def main() -> None:
               f"larger of the two; the machine's load makes the wall time longer)")
         print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
         _study, a, bb, _v = perturbed_family(sb, args.n)
-        plant = FamilyLanes.compiled(fam, args.n, mod, a, bb)
-        alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps)
+        plant, sensors = mission_lanes(sb, fam, args.n, a, bb, [int(x) for x in mc.seeds], mod)
+        alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps,
+                          sensors=sensors)
         print(f"  batch, C only (no reference): {alone.steps_per_s:,.0f} steps/s "
               f"(C {alone.timing.c:.1f} s, plant {alone.timing.plant:.1f} s of "
               f"{alone.timing.wall:.1f} s)")

@@ -11,15 +11,21 @@ import json
 from dataclasses import replace
 from fractions import Fraction
 
+import numpy as np
+
 from .codegen.discretize import DiscreteController, SampledDataCheck, discretize, sampled_data_check
 from .codegen.ir import ControllerIR
 from .codegen.lower import lower, rounded
+from .codegen.margins import loop_text, sampled_margins
 from .codegen.realize import ContinuousController, controller_from_design
 from .codegen.render import render
 from .codegen.result import BuildResult, float64_variant, plant_indices, tracked_dc_gains
 from .codegen.sizing import sized_to
 from .config.core import Config
 from .design import Design, design, instability_cause
+from .design.margins import VehicleMargins
+from .design.requirements import Outcome, check, not_checked, resolve
+from .design.vehicle import corner_plants, corners_skipped, perturbation_amounts
 from .errors import CheckFailed, DesignError
 from .text import fmt_num, fmt_poly
 from .version import __version__
@@ -61,7 +67,7 @@ def _banner(d: Design, cc: ContinuousController, dc: DiscreteController,
 
 def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteController,
               chk: SampledDataCheck, ir: ControllerIR, files: dict[str, str],
-              warnings: list[str]) -> str:
+              warnings: list[str], margins: VehicleMargins | None, req: Outcome) -> str:
     r = rounded(dc, ir.dtype)
     limits = {c.name: ([c.low, c.high] if c.high is not None else None) for c in ir.commands}
     man = {
@@ -91,7 +97,9 @@ def _manifest(cfg: Config, d: Design, cc: ContinuousController, dc: DiscreteCont
             "continuous_least_damping": chk.continuous_least_damping,
             "damping_lost": chk.damping_lost, "computation_delay": chk.delay,
             "poles_z": [[z.real, z.imag] for z in chk.poles_z],
+            "margins": margins.to_json() if margins is not None else None,
         },
+        "requirements": req.to_json(),
         "realization_notes": list(cc.notes),
         "warnings": warnings,
         "design": d.to_json(),
@@ -105,6 +113,40 @@ def check_sampling(d: Design, cc: ContinuousController, dc: DiscreteController,
     u_idx, y_idx = plant_indices(d, cc)
     return sampled_data_check(d.plant.matrices(), u_idx, y_idx, rounded(dc, dtype),
                               len(cc.ref), cc.loop.poles, delay)
+
+
+def vehicle_margins(cfg: Config, d: Design, cc: ContinuousController,
+                    dc: DiscreteController, dtype: str, delay: bool) -> VehicleMargins:
+    """The sampled-data loop's margins (the controller as ``dtype`` rounds it), with corners.
+
+    Parameters
+    ----------
+    cfg : Config
+        Its ``verify`` section names the perturbation corners.
+    d : Design
+        The design (its plant).
+    cc : ContinuousController
+        The commands, references and measurements.
+    dc : DiscreteController
+        The discrete controller (unrounded).
+    dtype : str
+        The target type.
+    delay : bool
+        A one-frame computation delay.
+
+    Returns
+    -------
+    VehicleMargins
+        Nominal and the corners of ``verify.coupled_perturbations`` (else
+        ``verify.perturbations``).
+    """
+    u_idx, y_idx = plant_indices(d, cc)
+    rdc = rounded(dc, dtype)
+    corners = [(label, pl.matrices()) for label, pl in corner_plants(cfg, d.plant)]
+    return sampled_margins(d.plant.matrices(), corners, u_idx, y_idx, rdc, len(cc.ref), delay,
+                           tuple(c.command for c in cc.commands), cc.meas,
+                           loop_text(rdc, dtype, delay), perturbation_amounts(cfg, d.plant),
+                           corners_skipped(cfg, d.plant))
 
 
 def build(cfg: Config) -> BuildResult:
@@ -161,15 +203,29 @@ def build(cfg: Config) -> BuildResult:
     if loss > 0.1:
         warnings.append(f"sampling loses {loss:.3f} of damping ({chk.continuous_least_damping:.3f}"
                         f" -> {chk.least_damping:.3f}); consider a shorter sample time")
+    reqs = resolve(cfg.requirements, len(cc.commands))
+    margins: VehicleMargins | None
+    try:
+        margins = vehicle_margins(cfg, d, cc, dc, cfg.codegen.dtype, disc.computation_delay)
+        req = check(reqs, margins)
+        if margins.skipped:
+            warnings.append("margins of the sampled-data loop over the perturbation corners "
+                            f"not computed: {margins.skipped}")
+    except (ValueError, np.linalg.LinAlgError) as err:
+        margins = None
+        why = f"margins of the sampled-data loop not computed: {err}"
+        warnings.append(why)
+        req = not_checked(reqs, "sampled-data", why)
+    warnings += req.warnings()
     ir = lower(cfg, dc, cc.ref, cc.meas, tuple(c.command for c in cc.commands),
                cc.loop.tau, _banner(d, cc, dc, chk), note)
     files = render(ir)
-    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings)
-    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings))
+    files["manifest.json"] = _manifest(cfg, d, cc, dc, chk, ir, files, warnings, margins, req)
+    res = BuildResult(cfg, d, cc, dc, chk, ir, files, tuple(warnings), margins, req)
     # the verify section sized to this design where the config leaves it open (the C does
     # not depend on it; verify, wcet and report read the sized values)
     return replace(res, config=replace(cfg, verify=sized_to(res)))
 
 
 __all__ = ["BuildResult", "DesignError", "build", "check_sampling", "float64_variant",
-           "plant_indices"]
+           "plant_indices", "vehicle_margins"]

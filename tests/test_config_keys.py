@@ -90,6 +90,18 @@ design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2
     "mission_envelope": (ROOT / "tests" / "cases" / "supervisor_lon.yaml").read_text().replace(
         "  mission:\n", "  mission:\n    monte_carlo: 200\n    envelope: {max_abs: {theta: "
         "0.4}, pinned: 2, end_speed_share: 0.1, required: 0.95}\n"),
+    "requirements": """
+plant: {builtin: r50}
+design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2}
+requirements:
+  least_damping: 0.4
+  gain_margin_db: [-4.5, 6]
+  phase_margin_deg: 45
+  disk_margin: 0.5
+  delay_margin_s: 0.02
+  corners: {least_damping: 0.3, gain_margin_db: 4.5, phase_margin_deg: 35, disk_margin: 0.4,
+            delay_margin_s: 0.01}
+""",
 }
 
 

@@ -14,6 +14,8 @@ from typing import Any
 
 from ..config.core import Config
 from ..design import Design
+from ..design.margins import VehicleMargins
+from ..design.requirements import Outcome
 from .discretize import DiscreteController, SampledDataCheck, dc_gains
 from .ir import ControllerIR
 from .lower import lower, rounded
@@ -42,6 +44,10 @@ class BuildResult:
         Generated file name to text, ``manifest.json`` included.
     warnings : tuple of str
         Findings that did not stop the build.
+    margins : VehicleMargins or None
+        The sampled-data loop's margins, nominal and on the perturbation corners.
+    requirements : Outcome or None
+        The ``requirements`` checked on them (``cdmgen verify`` fails on an unmet one).
     """
 
     config: Config
@@ -52,6 +58,8 @@ class BuildResult:
     ir: ControllerIR
     files: dict[str, str]
     warnings: tuple[str, ...]
+    margins: VehicleMargins | None = None
+    requirements: Outcome | None = None
 
     def dc_gains(self) -> list[tuple[str, float]]:
         """Steady-state gain of each tracked output per unit of its reference.

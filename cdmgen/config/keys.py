@@ -227,6 +227,14 @@ KEYS: tuple[Key, ...] = (
     Key("report.monte_carlo", "integer 0 to 1000000", "10000", "plants", "The number of seeded Monte Carlo plants."),
     Key("report.perturbations", "mapping {parameter: relative amount >= 0}", "verify.perturbations", "1", "Relative perturbations of the robustness study (the corner grid and the Monte Carlo)."),
     Key("report.seed", "integer 0 to 2^63", "1", "-", "Seed of the Monte Carlo draw."),
+    # ------------------------------------------------------------------ requirements
+    Key("requirements", "mapping of the keys below, or none (no requirement at all)", "MIL-F-9490D's gain_margin_db 6 and phase_margin_deg 45 (nominal and corners) for a plant with several driven inputs; none for one input", "-", "What the finished vehicle must keep at every input break with every other loop closed (docs/guide/margins.md); design and build warn, verify fails on an unmet one. A key set to null turns that requirement off."),
+    Key("requirements.corners", "mapping", "the nominal values", "-", "The same requirements over the verify perturbation corners (verify.coupled_perturbations, else verify.perturbations), each on its worst corner.", same_as="requirements"),
+    Key("requirements.delay_margin_s", "number > 0", _NONE, "s", "The least delay margin at every input break."),
+    Key("requirements.disk_margin", "number > 0", _NONE, "1", "The least multi-loop input disk margin alpha (balanced, guaranteed)."),
+    Key("requirements.gain_margin_db", "number > 0 (+/-), or [down < 0, up > 0] (either may be null)", "6 with several inputs, else none", "dB", "The stable gain interval every input break must keep."),
+    Key("requirements.least_damping", "number in (-1, 1]", _NONE, "1", "The least damping ratio of the closed loop's poles (sampled: of ln(z)/T)."),
+    Key("requirements.phase_margin_deg", "number in (0, 180)", "45 with several inputs, else none", "deg", "The least phase margin at every input break."),
     # ------------------------------------------------------------------ conditions
     Key("conditions", "mapping {condition: {plant, design}}", "none (a supervisor config: required)", "-", "The flight conditions (operating points) of a supervisor config."),
     Key("conditions.<condition>", "mapping", "-", "-", "One flight condition; its name is a C identifier."),
@@ -255,6 +263,7 @@ KEYS: tuple[Key, ...] = (
     Key("supervisor.modes[].condition", "a condition's name", _REQ, "-", "The mode's flight condition (its plant and trim)."),
     Key("supervisor.modes[].design", "mapping", "the condition's design", "-", "A design of the mode's own (a degraded variant).", same_as="design"),
     Key("supervisor.modes[].name", "C identifier, not a member of the state struct", _REQ, "-", "The mode's name (NAME_MODE_<NAME> in the header)."),
+    Key("supervisor.modes[].requirements", "mapping, or none", "the config's requirements", "-", "The mode's own requirements (they replace the shared ones for this mode).", same_as="requirements"),
     Key("supervisor.rate_limit", "mapping", "none (no rate limit)", "-", "A limit on how fast the applied command may move after a switch."),
     Key("supervisor.rate_limit.rates", "mapping {command: rate > 0, at most 1e30}", _REQ, "units of the command per s", "The largest rate of each limited command (commands not named are not limited)."),
     Key("supervisor.rate_limit.steps", "integer 1 to 65535, or always", _REQ, "steps", "The window: the switch step and the steps - 1 after it; always: every step."),

@@ -304,7 +304,7 @@ class SupervisorSpec(Generic[C]):
 
 
 SHARED_KEYS = ("allow_unstable", "realize", "discretization", "codegen", "verify", "target",
-               "report")
+               "report", "requirements")
 
 
 def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source], C]
@@ -372,9 +372,11 @@ def parse_supervisor(src: Source, root: Node, name: str, parse: Callable[[Source
             raise mnode.error(f"needs a design: its own, or one under conditions.{cname}")
         data: dict[str, Any] = {k: src.data[k] for k in SHARED_KEYS if k in src.data}
         data.update(name=f"{name}_{mname}", plant=cnode.value["plant"], design=dval)
-        msrc = ModeSource(name=src.name, data=data, lines=src.lines,
-                          prefixes={"plant": f"{cnode.key}.plant", "design": dkey,
-                                    "name": f"{mnode.key}.name"})
+        prefixes = {"plant": f"{cnode.key}.plant", "design": dkey, "name": f"{mnode.key}.name"}
+        if mnode.has("requirements"):  # the mode's own replace the shared ones
+            data["requirements"] = mnode.value["requirements"]
+            prefixes["requirements"] = f"{mnode.key}.requirements"
+        msrc = ModeSource(name=src.name, data=data, lines=src.lines, prefixes=prefixes)
         modes.append(ModeSpec(mname, cname, parse(msrc), f"supervisor.modes[{i}]"))
     names = tuple(m.name for m in modes)
     initial = sup.req("initial").string(names)

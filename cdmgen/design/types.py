@@ -19,13 +19,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import exact
+from .. import exact, hiprec
 from ..config.core import DesignSpec
 from ..errors import DesignError
 from ..exact import Poly
 from ..plant.core import Plant
 from . import analysis, indices
 from .diophantine import Solution, Structure
+from .margins import VehicleMargins
+from .requirements import Outcome
 
 
 @dataclass(frozen=True)
@@ -199,9 +201,14 @@ def _step_metrics(num: Poly, den: Poly) -> StepMetrics:
         # a closed loop of high degree (the four-axis LQR's is 30) overflows python-control's
         # companion realization: then there are no figures rather than wrong ones
         with np.errstate(over="raise", invalid="raise"):
-            sys = control.tf(exact.to_float(num), exact.to_float(den))
-            y = _step_samples(control.ss(sys), t)
-            info = control.step_info(y, T=t, yfinal=float(np.real(sys.dcgain())),
+            y = _step_modal(num, den, t)
+            if y is None:
+                sys = control.tf(exact.to_float(num), exact.to_float(den))
+                y = _step_samples(control.ss(sys), t)
+                y_final = float(np.real(sys.dcgain()))
+            else:
+                y_final = final
+            info = control.step_info(y, T=t, yfinal=y_final,
                                      SettlingTimeThreshold=0.02, RiseTimeLimits=(0.1, 0.9))
     except FloatingPointError:
         return none
@@ -211,6 +218,41 @@ def _step_metrics(num: Poly, den: Poly) -> StepMetrics:
     return StepMetrics(float(info["RiseTime"]), float(info["SettlingTime"]),
                        float(info["Overshoot"]), final)
 
+
+
+def _step_modal(num: Poly, den: Poly, t: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The unit step response of ``num / den`` from its exact partial fractions, or None.
+
+    ``N / (s D) = N(0) / (D(0) s) + sum_i r_i / (s - p_i)`` with ``r_i = N(p_i) / (p_i D'(p_i))``
+    over the (simple) roots of D, which :mod:`cdmgen.hiprec` gives to the last bit, the
+    residues in high precision: the response is then accurate to a few ulps of its largest
+    term, where the companion realization python-control builds for a loop of degree 20
+    loses about seven digits (and its last digits follow the machine's BLAS kernels). None
+    for a multiple pole, or when the terms cancel (their magnitudes sum to over 1e6 times the final
+    value: rounding errors of 1e-10 of it): the companion path then stands.
+    """
+    roots = hiprec.roots(den)
+    rc = [hiprec.complex_of(z) for z in roots]
+    if not rc or any(z == 0 for z in rc):
+        return None
+    if len(set(rc)) < len(rc):  # a multiple root: no simple partial fractions
+        return None
+    mp = hiprec.MP
+    nv = hiprec.vector(num)
+    n = len(den) - 1
+    ddv = hiprec.vector(tuple(c * (n - i) for i, c in enumerate(den[:-1])))
+    final = float(exact.evaluate(num, Fraction(0)) / exact.evaluate(den, Fraction(0)))
+    y = np.full(t.shape, final)
+    size = 0.0
+    for z, zc in zip(roots, rc, strict=True):
+        if zc.imag < 0:
+            continue
+        r = hiprec.complex_of(mp.polyval(nv, z) / (z * mp.polyval(ddv, z)))
+        if zc.imag > 0:
+            r = 2 * r  # the conjugate pole's term is the conjugate of this one
+        size += abs(r)
+        y += (r * np.exp(zc * t)).real if zc.imag else r.real * np.exp(zc.real * t)
+    return y if size <= 1e6 * max(abs(final), 1e-300) else None
 
 
 def _step_samples(sys: Any, t: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -348,6 +390,13 @@ class Design:
     subsystem : Design or None
         A loop designed on a subsystem (``subsystem:``): its design there, with the figures
         of that model; this design then holds the same controller checked on the whole plant.
+    margins : VehicleMargins or None
+        The continuous loop's margins with every loop closed, nominal and on the perturbation
+        corners (:mod:`.vehicle`); None for a loop of ``loops`` and in perturbation studies.
+    requirements : Outcome or None
+        The ``requirements`` checked on those margins.
+    successive : tuple of dict
+        Each loop's own figures (successive closure), for the JSON.
     """
 
     name: str
@@ -367,6 +416,9 @@ class Design:
     named_gains: tuple[tuple[str, float], ...] = ()
     loops: tuple[Design, ...] = ()
     subsystem: Design | None = None
+    margins: VehicleMargins | None = None
+    requirements: Outcome | None = None
+    successive: tuple[dict[str, Any], ...] = ()
 
     def reference_step(self) -> StepMetrics:
         """The unit step from this loop's reference to its tracked output (continuous)."""
@@ -445,10 +497,21 @@ class Design:
                 "phase_margins_deg": [_num(x) for x in a.phase.margins_deg],
                 "gain_margin_db": _num(a.gain.upper_margin_db),
             },
+            "margins_note": ("margins.break_point .. gain_margin_db are this loop's at its own "
+                             "break point (successive closure); margins.inputs, outputs and "
+                             "multiloop_* are the finished vehicle's, every loop closed")
+            if self.margins is not None else None,
             "dc_gain": _num(a.dc_gain),
             "gains": self.gains,
             "warnings": list(self.warnings),
         }
+        if self.margins is not None:
+            out["margins"].update(self.margins.to_json())
+            out["margins"]["successive_closure"] = list(self.successive)
+        else:
+            del out["margins_note"]
+        if self.requirements is not None:
+            out["requirements"] = self.requirements.to_json()
         if self.solution is not None:
             s = self.solution
             out["matching"] = {
