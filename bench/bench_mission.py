@@ -17,12 +17,13 @@ Goals (issue 18): at least 1,000,000 checked supervisor steps per second, and 1,
 missions of 10,000 steps in under a minute. The load of the machine is printed with every
 figure (``uptime``'s). Not a test:
 
-    .venv/bin/python bench/bench_mission.py [-n 1000] [--steps 10000] [--config FILE]
+    .venv/bin/python bench/bench_mission.py [-n 1000] [--steps 10000] [--config FILE] [--ideal]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import tempfile
 import time
@@ -30,6 +31,7 @@ from pathlib import Path
 
 from cdmgen.build_supervisor import build_supervisor
 from cdmgen.config.core import load_config
+from cdmgen.config.environment import EnvironmentSpec
 from cdmgen.report.mission_mc import mission_monte_carlo, perturbed_family
 from cdmgen.verify.mission import fly, load_supervisor
 from cdmgen.verify.mission_batch import fly_batch
@@ -56,8 +58,15 @@ def main() -> None:
     ap.add_argument("--scalar-steps", type=int, default=2000,
                     help="steps of the scalar mission timed")
     ap.add_argument("--config", default=str(ROOT / "examples" / "r50_mission.yaml"))
+    ap.add_argument("--ideal", action="store_true",
+                    help="without the config's verify.actuators / sensors / turbulence "
+                         "(ideal servos and sensors, calm air; the same C)")
     args = ap.parse_args()
-    sb = build_supervisor(load_config(args.config))
+    cfg = load_config(args.config)
+    if args.ideal:
+        cfg = dataclasses.replace(cfg, verify=dataclasses.replace(
+            cfg.verify, environment=EnvironmentSpec()))
+    sb = build_supervisor(cfg)
     fam = plant_family(sb)
     print(f"The Monte Carlo of {sb.ir.name}'s mission with the supervisor's C in the loop "
           f"({len(sb.ir.modes)} modes, {sb.ir.nx} controller states, {sb.ir.nu} commands; "

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..build_supervisor import SupervisorBuild
+from ..codegen.discretize import zoh_plant
 from ..plant.actuators import limit
 from ..plant.sensors import Sensor, SensorBank
 from ..plant.turbulence import GustField
@@ -67,12 +68,20 @@ def _augment_all(env: LoopEnvironment, family: PlantFamily, a: Array, b: Array
 class EnvLanes:
     """The mission plant of N lanes with servos and gusts (see the module docstring).
 
+    One frame: the servos alone over the ``S`` sub-steps (each servo's exact ZOH over
+    ``h = T / S``, then the rate limit), then the plant in one map from the frame's start,
+    ``x+ = P^S x + sum_j P^(S-1-j) Q s_j + (sum_i P^i) G [u; g]``, with ``[P Q; 0 .] `` and
+    ``G`` the plant rows of the augmented plant's exact ZOH over ``h`` and ``s_j`` the servo
+    states at the start of sub-step ``j`` (after the limit): the same sub-steps as
+    :class:`cdmgen.verify.environment.PlantSide`, composed, so the plant's per-lane matrices
+    are read once a frame (their rows are the plant's, not the servos').
+
     Parameters
     ----------
     env : LoopEnvironment
         From :func:`cdmgen.verify.mission_env.mission_environment`.
     family : PlantFamily
-        The nominal mission plant.
+        The nominal mission plant (without feedthrough).
     lanes : int
         Number of lanes.
     a, b : ndarray, optional
@@ -88,29 +97,58 @@ class EnvLanes:
                  a: Array | None = None, b: Array | None = None,
                  lane_seeds: Sequence[int] | None = None, mod: CModule | None = None) -> None:
         n0, m0 = len(family.states), len(family.inputs)
+        if any(np.any(mat[3] != 0) for mat in family.matrices):
+            raise ValueError("the mission plant with servos has no feedthrough (D = 0)")
         if a is None or b is None:
             a = np.stack([np.broadcast_to(mat[0], (lanes, n0, n0)) for mat in family.matrices])
             b = np.stack([np.broadcast_to(mat[1], (lanes, n0, m0)) for mat in family.matrices])
-        aa, bb, cc = _augment_all(env, family, a, b)
+        aa, bb, _cc = _augment_all(env, family, a, b)
+        k = len(env.servos)
+        sub = env.substeps
+        h = family.sample_time / sub
         servo_states = tuple(f"{family.inputs[j]}_{s}" for j, _sv in env.servos
                              for s in ("servo", "servo_rate"))
-        h = family.sample_time / env.substeps
-        d0 = np.zeros((cc.shape[0], bb.shape[-1]))
+        c = family.c
+        d0 = np.zeros((c.shape[0], m0 + N_GUST))
+
+        def compose(phi: Array, gam: Array) -> Array:
+            p, q, g = phi[:, :n0, :n0], phi[:, :n0, n0:], gam[:, :n0]
+            pows = [np.broadcast_to(np.eye(n0), p.shape)]
+            for _ in range(sub):
+                pows.append(np.matmul(pows[-1], p))
+            held = pows[0].copy()
+            for pw in pows[1:sub]:
+                held = held + pw
+            cols = ([pows[sub]] + [np.matmul(pows[sub - 1 - j], q) for j in range(sub)]
+                    + [np.matmul(held, g)])
+            return np.concatenate(cols, axis=2)
+
         aug = replace(family, states=family.states + servo_states,
                       inputs=family.inputs + GUSTS, sample_time=h,
-                      matrices=tuple((aa[i, 0], bb[i, 0], cc, d0)
+                      matrices=tuple((aa[i, 0], bb[i, 0], c, d0)
                                      for i in range(len(family.speeds))))
-        kw = {} if mod is None else {"affine": c_affine(mod), "blend": c_blend(mod)}
-        self.inner = FamilyLanes(aug, lanes, aa, bb, **kw)   # type: ignore[arg-type]
+        self.inner = FamilyLanes(aug, lanes, aa, bb, affine=None if mod is None else
+                                 c_affine(mod), blend=None if mod is None else c_blend(mod),
+                                 compose=compose)
         self.env = env
         self.family = family
         self.states, self.inputs, self.outputs = family.states, family.inputs, family.outputs
         self.lanes = lanes
         self.m = m0
-        self._u = np.zeros((m0 + N_GUST, lanes))
-        self._ys, self._vs = env.servo_rows(n0)
+        self.sub = sub
+        self.k = k
+        coef = np.zeros((6, k, 1))        # per servo: its exact ZOH over h, one input
+        for i, (_j, sv) in enumerate(env.servos):
+            sa, sbv = sv.matrices()
+            ph, gm = zoh_plant(sa, sbv, h)
+            coef[:, i, 0] = (ph[0, 0], ph[0, 1], gm[0, 0], ph[1, 0], ph[1, 1], gm[1, 0])
+        self._coef = coef
+        self._jin = [j for j, _sv in env.servos]
+        self._y = np.zeros((k, lanes))
+        self._v = np.zeros((k, lanes))
+        self._z = np.zeros((sub * 2 * k + m0 + N_GUST, lanes))
         self._rate = np.array([[np.inf if s.rate_limit is None else s.rate_limit]
-                               for _j, s in env.servos])
+                               for _j, s in env.servos]).reshape(k, 1)
         self._limited = bool(np.any(np.isfinite(self._rate)))
         self._h = h
         seeds = list(range(lanes)) if lane_seeds is None else list(lane_seeds)
@@ -135,21 +173,36 @@ class EnvLanes:
 
     def finite(self) -> NDArray[np.bool_]:
         """(N,): lanes whose state (servos included) is finite."""
-        return self.inner.finite()
+        ok = self.inner.finite()
+        if self.k:
+            ok = ok & np.isfinite(self._y).all(axis=0) & np.isfinite(self._v).all(axis=0)
+        return ok
 
     def advance(self, u: Array) -> None:
         """One frame with the plant inputs ``u`` (m, N) held, the gusts drawn once."""
-        self._u[:self.m] = u
-        self._u[self.m:] = self.gusts.step() if self.gusts is not None else 0.0
-        inner = self.inner
-        for _ in range(self.env.substeps):
-            y_prev = inner.x[self._ys] if self._limited else None
-            inner.advance(self._u)
-            if y_prev is not None:
-                x = inner.x
-                ys, vs = x[self._ys], x[self._vs]
-                limit(ys, vs, y_prev, self._rate, self._h)
-                x[self._ys], x[self._vs] = ys, vs
+        z, k, m = self._z, self.k, self.m
+        w0 = self.sub * 2 * k
+        z[w0:w0 + m] = u
+        z[w0 + m:] = self.gusts.step() if self.gusts is not None else 0.0
+        a11, a12, b1, a21, a22, b2 = self._coef
+        uc = u[self._jin]
+        y, v = self._y, self._v
+        with np.errstate(all="ignore"):
+            for j in range(self.sub):
+                r = j * 2 * k
+                z[r:r + 2 * k:2] = y
+                z[r + 1:r + 2 * k:2] = v
+                yn = a11 * y
+                yn += a12 * v
+                yn += b1 * uc
+                vn = a21 * y
+                vn += a22 * v
+                vn += b2 * uc
+                if self._limited:
+                    limit(yn, vn, y, self._rate, self._h)
+                y, v = yn, vn
+            self._y, self._v = y, v
+            self.inner.advance(z)
 
 
 def mission_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,

@@ -169,11 +169,18 @@ class FamilyLanes:
     blend : callable, optional
         The interpolated step in one pass (:data:`Blend`, :func:`c_blend`; default
         :func:`numpy_blend` with ``affine``: the same bits).
+    compose : callable, optional
+        ``compose(phi, gam)``: from the exact ZOH at the nodes, (K, n, n) and (K, n, m)
+        over every node and lane, the rows of the step map (K, r, r + q) that are
+        interpolated instead of ``[Phi Gamma]``: the state is then its r rows and
+        :meth:`advance` takes q inputs (:class:`cdmgen.verify.mission_envlanes.EnvLanes`:
+        a frame of sub-steps; ``family.c`` must then have r columns).
     """
 
     def __init__(self, family: PlantFamily, lanes: int, a: Array | None = None,
                  b: Array | None = None, x0: Array | None = None,
-                 affine: Affine | None = None, blend: Blend | None = None) -> None:
+                 affine: Affine | None = None, blend: Blend | None = None,
+                 compose: Callable[[Array, Array], Array] | None = None) -> None:
         self.family = family
         self.states, self.inputs, self.outputs = family.states, family.inputs, family.outputs
         self.lanes = lanes
@@ -198,10 +205,11 @@ class FamilyLanes:
         kn = nodes.size
         phi, gam = zoh_batch(an.reshape(kn * lanes, n, n), bn.reshape(kn * lanes, n, mi),
                              family.sample_time)
+        tab = np.concatenate([phi, gam], axis=2) if compose is None else compose(phi, gam)
+        n, mi = tab.shape[1], tab.shape[2] - tab.shape[1]
         #: exact ZOH ``[Phi Gamma]`` at the nodes, (nodes, n, n + m, N): lanes last
         self._table = np.ascontiguousarray(
-            np.concatenate([phi, gam], axis=2).reshape(kn, lanes, n, n + mi).transpose(
-                0, 2, 3, 1))
+            tab.reshape(kn, lanes, n, n + mi).transpose(0, 2, 3, 1))
         self.nodes = nodes
         self._i_speed = family.states.index(SPEED)
         self._affine = affine or numpy_affine
