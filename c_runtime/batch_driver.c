@@ -218,6 +218,65 @@ void CDMGEN_FN(_batch_blend)(size_t n, int rows, int k, const double *base,
     }
 }
 
+/* The servos of cdmgen.verify.mission_envlanes.EnvLanes over one frame, lanes last. s is
+ * (2k, n): the k servo outputs y, then their k rates v. Per sub-step j (sub of them) the
+ * states are written to hist rows j * 2k .. j * 2k + 2k - 1, then each servo i steps its
+ * exact ZOH (coef is 6 x k: a11, a12, b1, a21, a22, b2) from its input u[i]:
+ * yn = a11 y; yn += a12 v; yn += b1 u; vn = a21 y; vn += a22 v; vn += b2 u; and, when
+ * limited, the rate limit of cdmgen.plant.actuators.limit (acting[l] = 1 where it clips):
+ * v = clip(vn, -rate, rate); d = clip(yn - y, -rh, rh); y = y + d (rh = rate * h, infinite
+ * rates included). The order of the numpy twin (EnvLanes._servos); -ffp-contract=off. */
+void CDMGEN_FN(_batch_servos)(size_t n, int k, int sub, int limited, const double *coef,
+                              const double *rate, const double *rh, const double *u,
+                              double *s, double *hist, unsigned char *acting);
+
+void CDMGEN_FN(_batch_servos)(size_t n, int k, int sub, int limited, const double *coef,
+                              const double *rate, const double *rh, const double *u,
+                              double *s, double *hist, unsigned char *acting)
+{
+    int i, j;
+    size_t l;
+    const size_t kk = (size_t)k;
+    for (j = 0; j < sub; ++j) {
+        double *hj = hist + (size_t)j * 2u * kk * n;
+        for (i = 0; i < k; ++i) {
+            const size_t ii = (size_t)i;
+            const double a11 = coef[ii], a12 = coef[kk + ii], b1 = coef[2u * kk + ii];
+            const double a21 = coef[3u * kk + ii], a22 = coef[4u * kk + ii];
+            const double b2 = coef[5u * kk + ii];
+            const double r = rate[ii], q = rh[ii];
+            double *restrict y = s + ii * n;
+            double *restrict v = s + (kk + ii) * n;
+            double *restrict hy = hj + ii * n;
+            double *restrict hv = hj + (kk + ii) * n;
+            const double *restrict ui = u + ii * n;
+            for (l = 0u; l < n; ++l) {
+                const double y0 = y[l], v0 = v[l];
+                double yn, vn, d;
+                hy[l] = y0;
+                hv[l] = v0;
+                yn = a11 * y0;
+                yn = yn + a12 * v0;
+                yn = yn + b1 * ui[l];
+                vn = a21 * y0;
+                vn = vn + a22 * v0;
+                vn = vn + b2 * ui[l];
+                if (limited != 0) {
+                    d = yn - y0;
+                    if (vn > r || vn < -r || d > q || d < -q) {
+                        acting[l] = 1u;
+                    }
+                    vn = (vn < -r) ? -r : ((vn > r) ? r : vn);
+                    d = (d < -q) ? -q : ((d > q) ? q : d);
+                    yn = y0 + d;
+                }
+                y[l] = yn;
+                v[l] = vn;
+            }
+        }
+    }
+}
+
 /* The float64 plants of the lanes: out[i * n + l] = sum_j m_l[i][j] z[j * n + l], summed left
  * to right from the j = 0 product (the order of cdmgen.verify.plant.affine), for rows i and
  * lanes l; m_l = m + l * lane_stride is lane l's row-major (rows x k) matrix (lane_stride 0:

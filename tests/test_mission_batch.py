@@ -360,6 +360,8 @@ def test_with_servos_sensors_and_gusts_a_lane_is_the_scalar_mission(work: str) -
                    envelope_outputs=["theta"])
     assert mb.bit_exact, [mb.describe(int(la)) for la in mb.mismatched]
     assert mb.steps == run.steps == len(run.y) == 4500
+    # both frames flown: the sub-steps composed where a rate limit acts, else the whole ZOH
+    assert 0 < plant.acting < 4 * mb.steps
     y, cmd = np.array(run.y), np.array(run.cmd)
     for j in (0, 2):
         assert _eq64(mb.recorded["y"][:, :, j], y)

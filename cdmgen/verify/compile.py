@@ -55,7 +55,8 @@ def batch_flags(src_dir: Path, name: str) -> tuple[str, ...]:
 def batch_cdef(name: str) -> str:
     """Declarations of the batch driver's functions (``name_batch_init/step/...``).
 
-    ``init``, ``step``, ``reset``, ``advance``, ``rows``, ``blend``, ``affine`` and ``run``.
+    ``init``, ``step``, ``reset``, ``advance``, ``rows``, ``blend``, ``servos``, ``affine``
+    and ``run``.
     """
     r, s = f"{name}_real_t", f"{name}_state_t"
     return (f"void {name}_batch_init({s} *s, size_t n);\n"
@@ -69,6 +70,9 @@ def batch_cdef(name: str) -> str:
             f"int per_lane, const double *z, double *out);\n"
             f"void {name}_batch_blend(size_t n, int rows, int k, const double *base, "
             f"const double *slope, const double *w, const double *z, double *out);\n"
+            f"void {name}_batch_servos(size_t n, int k, int sub, int limited, "
+            f"const double *coef, const double *rate, const double *rh, const double *u, "
+            f"double *s, double *hist, unsigned char *acting);\n"
             f"void {name}_batch_affine(size_t n, int rows, int k, const double *m, "
             f"size_t lane_stride, const double *z, double *out);\n"
             f"int {name}_batch_run({s} *s, size_t n, int steps, int np_, int mp, int rows, "
@@ -91,7 +95,8 @@ class CModule:
         The compiled functions ``name_init``, ``name_step``, ``name_reset``,
         ``name_selftest``, and the batch driver's ``name_batch_init``, ``name_batch_step``,
         ``name_batch_reset``, ``name_batch_advance`` (one step from recorded states),
-        ``name_batch_rows`` and ``name_batch_blend`` (lanes-last plant rows)
+        ``name_batch_rows`` and ``name_batch_blend`` (lanes-last plant rows),
+        ``name_batch_servos`` (the mission's servos over a frame)
         (``c_runtime/batch_driver.c``: one call runs every lane),
         ``name_batch_affine`` (the lanes' float64 plants in the order of
         :func:`cdmgen.verify.plant.affine`) and ``name_batch_run`` (blocks of closed-loop

@@ -24,7 +24,7 @@ A plant of another kind (the nonlinear 6-DOF vehicle) plugs in as any
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -111,8 +111,11 @@ class EnvLanes:
         c = family.c
         d0 = np.zeros((c.shape[0], m0 + N_GUST))
 
+        #: the servo states stacked: every output y, then every rate v (augment interleaves)
+        perm = [2 * i for i in range(k)] + [2 * i + 1 for i in range(k)]
+
         def compose(phi: Array, gam: Array) -> Array:
-            p, q, g = phi[:, :n0, :n0], phi[:, :n0, n0:], gam[:, :n0]
+            p, q, g = phi[:, :n0, :n0], phi[:, :n0, n0:][:, :, perm], gam[:, :n0]
             pows = [np.broadcast_to(np.eye(n0), p.shape)]
             for _ in range(sub):
                 pows.append(np.matmul(pows[-1], p))
@@ -127,9 +130,17 @@ class EnvLanes:
                       inputs=family.inputs + GUSTS, sample_time=h,
                       matrices=tuple((aa[i, 0], bb[i, 0], c, d0)
                                      for i in range(len(family.speeds))))
-        self.inner = FamilyLanes(aug, lanes, aa, bb, affine=None if mod is None else
-                                 c_affine(mod), blend=None if mod is None else c_blend(mod),
-                                 compose=compose)
+        affine = None if mod is None else c_affine(mod)
+        blend = None if mod is None else c_blend(mod)
+        #: the frame of a lane whose servos' rate limits act in it: the sub-steps composed
+        self.full = FamilyLanes(aug, lanes, aa, bb, affine=affine, blend=blend,
+                                compose=compose)
+        #: the frame of the other lanes: the exact ZOH of the plant and its servos over T
+        self.inner = FamilyLanes(replace(aug, sample_time=family.sample_time), lanes, aa, bb,
+                                 affine=affine, blend=blend,
+                                 compose=lambda phi, gam: np.concatenate(
+                                     [phi[:, :n0, :n0], phi[:, :n0, n0:][:, :, perm],
+                                      gam[:, :n0]], axis=2))
         self.env = env
         self.family = family
         self.states, self.inputs, self.outputs = family.states, family.inputs, family.outputs
@@ -144,13 +155,18 @@ class EnvLanes:
             coef[:, i, 0] = (ph[0, 0], ph[0, 1], gm[0, 0], ph[1, 0], ph[1, 1], gm[1, 0])
         self._coef = coef
         self._jin = [j for j, _sv in env.servos]
-        self._y = np.zeros((k, lanes))
-        self._v = np.zeros((k, lanes))
+        self._s = np.zeros((2 * k, lanes))        # servo outputs, then their rates
         self._z = np.zeros((sub * 2 * k + m0 + N_GUST, lanes))
+        self._zl = np.zeros((2 * k + m0 + N_GUST, lanes))
+        #: lane-frames flown with the sub-steps composed (a rate limit acting)
+        self.acting = 0
         self._rate = np.array([[np.inf if s.rate_limit is None else s.rate_limit]
                                for _j, s in env.servos]).reshape(k, 1)
         self._limited = bool(np.any(np.isfinite(self._rate)))
         self._h = h
+        self._rh = self._rate * h
+        self._acting = np.zeros(lanes, dtype=np.uint8)
+        self._c_servos = None if mod is None else _c_servos(mod, self)
         seeds = list(range(lanes)) if lane_seeds is None else list(lane_seeds)
         self.gusts = None if env.turbulence is None else GustField(
             env.turbulence, family.sample_time, env.gust_seed, seeds)
@@ -175,8 +191,32 @@ class EnvLanes:
         """(N,): lanes whose state (servos included) is finite."""
         ok = self.inner.finite()
         if self.k:
-            ok = ok & np.isfinite(self._y).all(axis=0) & np.isfinite(self._v).all(axis=0)
+            ok = ok & np.isfinite(self._s).all(axis=0)
         return ok
+
+    def _servos(self, uc: Array, z: Array, acting: NDArray[np.uint8]) -> None:
+        """The servos over the frame in numpy (the order of ``name_batch_servos``)."""
+        k = self.k
+        s = self._s
+        a11, a12, b1, a21, a22, b2 = self._coef
+        y, v = s[:k].copy(), s[k:].copy()
+        for j in range(self.sub):
+            r = j * 2 * k
+            z[r:r + k] = y
+            z[r + k:r + 2 * k] = v
+            yn = a11 * y
+            yn += a12 * v
+            yn += b1 * uc
+            vn = a21 * y
+            vn += a22 * v
+            vn += b2 * uc
+            if self._limited:
+                d = yn - y
+                hit = (vn > self._rate) | (vn < -self._rate) | (d > self._rh) | (d < -self._rh)
+                acting |= hit.any(axis=0)
+                limit(yn, vn, y, self._rate, self._h)
+            y, v = yn, vn
+        s[:k], s[k:] = y, v
 
     def advance(self, u: Array) -> None:
         """One frame with the plant inputs ``u`` (m, N) held, the gusts drawn once."""
@@ -184,25 +224,45 @@ class EnvLanes:
         w0 = self.sub * 2 * k
         z[w0:w0 + m] = u
         z[w0 + m:] = self.gusts.step() if self.gusts is not None else 0.0
-        a11, a12, b1, a21, a22, b2 = self._coef
-        uc = u[self._jin]
-        y, v = self._y, self._v
+        uc = np.ascontiguousarray(u[self._jin])
+        acting = self._acting
+        acting[:] = 0
         with np.errstate(all="ignore"):
-            for j in range(self.sub):
-                r = j * 2 * k
-                z[r:r + 2 * k:2] = y
-                z[r + 1:r + 2 * k:2] = v
-                yn = a11 * y
-                yn += a12 * v
-                yn += b1 * uc
-                vn = a21 * y
-                vn += a22 * v
-                vn += b2 * uc
-                if self._limited:
-                    limit(yn, vn, y, self._rate, self._h)
-                y, v = yn, vn
-            self._y, self._v = y, v
-            self.inner.advance(z)
+            if k:
+                if self._c_servos is not None:
+                    self._c_servos(uc)
+                else:
+                    self._servos(uc, z, acting)
+            x0 = self.inner.x
+            idx = np.flatnonzero(acting)
+            out = self.full.step_of(x0, z[:, idx], idx) if idx.size else None
+            zl = self._zl
+            zl[:2 * k] = z[:2 * k]
+            zl[2 * k:] = z[w0:]
+            self.inner.advance(zl)
+            if out is not None:
+                self.inner.x[:, idx] = out
+                self.acting += idx.size
+
+
+def _c_servos(mod: CModule, p: EnvLanes) -> Callable[[Array], None]:
+    """:meth:`EnvLanes._servos` by the module's ``name_batch_servos`` (the same bits)."""
+    fn = getattr(mod.lib, f"{mod.name}_batch_servos")
+    f = mod.ffi.from_buffer
+    coef = np.ascontiguousarray(p._coef[:, :, 0])
+    rate = np.ascontiguousarray(p._rate[:, 0])
+    rh = np.ascontiguousarray(p._rh[:, 0])
+    args = (f("double[]", coef), f("double[]", rate), f("double[]", rh))
+    for a in (p._s, p._z, p._acting):
+        assert a.flags.c_contiguous
+
+    def servos(uc: Array) -> None:
+        fn(p.lanes, p.k, p.sub, int(p._limited), *args, f("double[]", uc),
+           f("double[]", p._s, require_writable=True),
+           f("double[]", p._z, require_writable=True),
+           f("unsigned char[]", p._acting, require_writable=True))
+
+    return servos
 
 
 def mission_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,

@@ -289,3 +289,31 @@ class FamilyLanes:
             else:
                 numpy_blend(self._affine, self._base, self._slope, w, z, self._a, self._b)
             self.x, self._a = self._a, self.x
+
+    def step_of(self, x: Array, u: Array, idx: NDArray[np.intp]) -> Array:
+        """The step of the lanes ``idx`` from states ``x`` (n, N) with their inputs ``u``.
+
+        What :meth:`advance` computes for those lanes (the same bits: each lane's sums are
+        its own), without changing the plant's state: (n, len(idx)).
+        """
+        saved = self.x
+        self.x = x
+        try:
+            with np.errstate(all="ignore"):
+                w = self._schedule()
+        finally:
+            self.x = saved
+        z = np.ascontiguousarray(np.concatenate([x[:, idx], u], axis=0))
+        out = np.empty((self.n, idx.size))
+        base = np.ascontiguousarray(self._base[:, :, idx])
+        with np.errstate(all="ignore"):
+            if self.nodes.size == 1:
+                self._affine(base, z, out)
+                return out
+            slope = np.ascontiguousarray(self._slope[:, :, idx])
+            wi = np.ascontiguousarray(w[idx])
+            if self._blend is not None:
+                self._blend(base, slope, wi, z, out)
+            else:
+                numpy_blend(self._affine, base, slope, wi, z, out, np.empty_like(out))
+        return out
