@@ -10,13 +10,19 @@ per lane).
 :class:`EnvLanes` is the plant side of :class:`cdmgen.verify.environment.PlantSide` on the
 mission's speed-interpolated family: the servos join every condition's plant as states
 (:func:`cdmgen.plant.actuators.augment`) and the gusts as three inputs
-(:func:`cdmgen.plant.turbulence.gust_columns`), the augmented plants are interpolated in
-speed as :class:`FamilyLanes` does (exact ZOH at its nodes, over the sub-step
-``T / substeps``), and with a rate limit each frame is ``substeps`` linear sub-steps, each
-followed by the limit (:func:`cdmgen.plant.actuators.limit`). The Dryden spectra use the hover
-speed, ``max(airspeed, W20)`` = W20, throughout (as :func:`cdmgen.verify.mission_env.
-mission_environment` states). Every operation is per lane in a fixed order: lane ``l`` of a
-batch equals a one-lane flight with the same draw and lane seed, bit for bit.
+(:func:`cdmgen.plant.turbulence.gust_columns`); with a rate limit a frame is ``S``
+sub-steps of ``h = T / S``, the limit applied after each. Per frame: the servos alone over
+the sub-steps (each servo's exact ZOH over ``h``, then the limit: ``name_batch_servos`` of
+the batch driver, or its numpy twin, the same bits); then the plant in one map from the
+frame's start, interpolated in speed as :class:`FamilyLanes` does: where no limit acted in
+the frame, the exact ZOH over ``T`` of the plant with its servos (the servos' start state
+and inputs; 13 x 28 for the R-50); where one did, the sub-steps composed,
+``x+ = P^S x + sum_j P^(S-1-j) Q s_j + (sum_i P^i) G [u; g]`` (``[P Q]``, ``G`` the plant
+rows of the augmented ZOH over ``h``, ``s_j`` the servo states at the start of sub-step
+``j``; 13 x 100). The Dryden spectra use the hover speed, ``max(airspeed, W20)`` = W20,
+throughout (as :func:`cdmgen.verify.mission_env.mission_environment` states). Every
+operation is per lane in a fixed order and every choice a lane's own: lane ``l`` of a batch
+equals a one-lane flight with the same draw and lane seed, bit for bit.
 
 A plant of another kind (the nonlinear 6-DOF vehicle) plugs in as any
 :class:`~cdmgen.verify.mission_lanes.LanePlant` with its own sensors callable.
@@ -68,13 +74,9 @@ def _augment_all(env: LoopEnvironment, family: PlantFamily, a: Array, b: Array
 class EnvLanes:
     """The mission plant of N lanes with servos and gusts (see the module docstring).
 
-    One frame: the servos alone over the ``S`` sub-steps (each servo's exact ZOH over
-    ``h = T / S``, then the rate limit), then the plant in one map from the frame's start,
-    ``x+ = P^S x + sum_j P^(S-1-j) Q s_j + (sum_i P^i) G [u; g]``, with ``[P Q; 0 .] `` and
-    ``G`` the plant rows of the augmented plant's exact ZOH over ``h`` and ``s_j`` the servo
-    states at the start of sub-step ``j`` (after the limit): the same sub-steps as
-    :class:`cdmgen.verify.environment.PlantSide`, composed, so the plant's per-lane matrices
-    are read once a frame (their rows are the plant's, not the servos').
+    One frame: the servos alone over the ``S`` sub-steps, then the plant's frame map (the
+    exact ZOH over ``T`` where no rate limit acted, the composed sub-steps where one did;
+    see the module docstring). ``acting`` counts the lane-frames of the second kind.
 
     Parameters
     ----------
