@@ -390,3 +390,28 @@ def test_the_monte_carlo_with_sensors_and_gusts_is_deterministic(work: str) -> N
         assert _eq64(fa, fb)
     err = a.batch.figures.end_speed_error
     assert len(set(err.tolist())) == 4
+
+
+def test_a_supervisor_with_a_reference_shaper_is_refused_never_flown_unchecked() -> None:
+    """The batch reference does not replay the reference shaper yet: fly_batch refuses such
+    a supervisor naming codegen.reference_shaper; the report's Monte Carlo says NOT RUN (and
+    fails with a required share); cdmgen.mission_monte_carlo raises the same error."""
+    import cdmgen
+    from cdmgen.report.mission_mc import mission_monte_carlo
+
+    old = "  nan_policy: hold\n"
+    assert old in TEXT
+    text = TEXT.replace(old, old + "  reference_shaper: auto\n")
+    sb = build_supervisor(loads_config(text, CFG.name))
+    assert sb.ir.shaped_modes
+    with pytest.raises(ConfigError) as ei:
+        fly_batch(sb, None, FamilyLanes(plant_family(sb), 2))  # type: ignore[arg-type]
+    assert ei.value.key == "codegen.reference_shaper"
+    assert "does not replay the reference shaper" in str(ei.value)
+    mc = mission_monte_carlo(sb, 3)
+    assert not mc.run and mc.missions == 0
+    assert mc.verdict_line().startswith("Monte Carlo of the mission: NOT RUN: the batch path")
+    assert mc.passed            # not run, and no share required: named, not failed
+    assert not dataclasses.replace(mc, required=0.5).passed
+    with pytest.raises(ConfigError, match="reference shaper"):
+        cdmgen.mission_monte_carlo(sb.config, 3)

@@ -174,6 +174,11 @@ KEYS: tuple[Key, ...] = (
     Key("codegen.dtype", "one of: float32 | float64", "float32", "-", "The C type of every number (name_real_t)."),
     Key("codegen.limits", "mapping {command: [low, high]}", "none (unlimited)", "units of the command", "Limits of each command (low below high, magnitudes below 1e30)."),
     Key("codegen.nan_policy", "one of: hold | none", "hold", "-", "hold: on a non-finite input keep the state and the last command and raise a status flag; none."),
+    Key("codegen.reference_shaper", "none | auto | mapping {reference: auto | {rate, accel, magnitude}}", "none", "-", "The generated reference shaper (docs/guide/shaper.md): auto shapes every reference that moves a limited command, sized from the limits and the sampled-data loop; a mapping names the shaped references."),
+    Key("codegen.reference_shaper.<reference>", "auto or mapping {rate, accel, magnitude}", "not shaped", "-", "One shaped reference (u_ref): auto (sized) or its limits."),
+    Key("codegen.reference_shaper.<reference>.accel", "number > 0 (below 1e30)", _REQ, "reference unit / s^2", "Largest acceleration of the shaped reference."),
+    Key("codegen.reference_shaper.<reference>.magnitude", "number > 0 (below 1e30)", "unbounded", "reference unit", "Largest magnitude of the shaped reference."),
+    Key("codegen.reference_shaper.<reference>.rate", "number > 0 (below 1e30)", _REQ, "reference unit / s", "Largest rate of the shaped reference."),
     Key("codegen.selftest_steps", "integer 1 to 256", "16", "steps", "Length of the known-answer vector of name_selftest()."),
     Key("codegen.tracking_time", "number > 0", "the design's tau", "s", "anti_windup back_calculation: the tracking time constant."),
     # ------------------------------------------------------------------ verify
@@ -223,7 +228,7 @@ KEYS: tuple[Key, ...] = (
     # ------------------------------------------------------------------ report
     Key("report", "mapping", "the defaults of its keys", "-", "What cdmgen report compares and how hard it shakes the plant."),
     Key("report.absolute", "mapping {parameter: amount >= 0}", _NONE, "units of the parameter", "Absolute perturbations, for parameters whose nominal value is 0 ({Mw: 0.01})."),
-    Key("report.compare", "list of .yaml paths", _NONE, "-", "Other configurations shown side by side (paths relative to this config's file)."),
+    Key("report.compare", "list of .yaml paths", _NONE, "-", "Designs on the same plant that cdmgen report shows beside this one: their verdict panels side by side, every table and figure, the ranking by the numbers (paths relative to this config's file; --no-compare leaves them out)."),
     Key("report.monte_carlo", "integer 0 to 1000000", "10000", "plants", "The number of seeded Monte Carlo plants."),
     Key("report.perturbations", "mapping {parameter: relative amount >= 0}", "verify.perturbations", "1", "Relative perturbations of the robustness study (the corner grid and the Monte Carlo)."),
     Key("report.seed", "integer 0 to 2^63", "1", "-", "Seed of the Monte Carlo draw."),
@@ -279,6 +284,16 @@ KEYS: tuple[Key, ...] = (
     Key("supervisor.transitions[].guard.signal", "C identifier", "-", "-", "With above or below: the measurement, or the reference (<output>_ref), compared."),
     Key("supervisor.transitions[].priority", "integer 0 to 255", "0", "-", "Among the transitions out of one mode the lower number is taken first (ties: the order of the list)."),
     Key("supervisor.transitions[].to", "a mode's name", _REQ, "-", "The mode it enters."),
+    # ------------------------------------------------------------------ tune
+    Key("tune", "mapping", "none (every CDM loop's gammas and tau tuned within the default bounds)", "-", "What cdmgen tune may change, and within which bounds (docs/guide/tune.md); design, build and verify do not read it. Not in a supervisor config."),
+    Key("tune.loops", "mapping {input: bounds}", _NONE, "-", "Bounds per loop, by the plant input the loop drives."),
+    Key("tune.loops.<input>", "mapping", "-", "-", "One loop's bounds (the input must be a loop's)."),
+    Key("tune.loops.<input>.ac_degree", "[lowest, highest], integers 0 to 8", "the configured degree only", "-", "The free degrees of Ac the tuner may choose."),
+    Key("tune.loops.<input>.bc_degree", "list of [lowest, highest] integers 0 to 8, one per measured output", "the configured degrees only", "-", "The free degrees of each Bc row the tuner may choose (proper controllers only)."),
+    Key("tune.loops.<input>.fixed", "mapping {coefficient: [low, high]}", "none (pinned values stay)", "-", "Pinned design.fixed coefficients the tuner may move, each within its bounds."),
+    Key("tune.loops.<input>.gammas", "[low, high], numbers > 0, at most 1000", "[1.2, 8]", "1", "The bounds of every stability index of the loop."),
+    Key("tune.loops.<input>.hold", "boolean", "false", "-", "Keep the loop exactly as configured (it takes no bounds then)."),
+    Key("tune.loops.<input>.tau", "[low, high], numbers > 0", "the configured tau / 5 .. * 5", "s", "The bounds of the loop's equivalent time constant."),
 )
 
 

@@ -33,7 +33,7 @@ from ..build_supervisor import SupervisorBuild
 from ..verify.compile import CModule
 from ..verify.envelope import EnvelopeVerdict, bounds, judge
 from ..verify.mission import load_supervisor
-from ..verify.mission_batch import MissionBatch, fly_batch, join
+from ..verify.mission_batch import MissionBatch, fly_batch, join, unsupported
 from ..verify.mission_envlanes import mission_lanes
 from ..verify.mission_plant import plant_family
 from .page import Section, Table, num
@@ -67,6 +67,8 @@ class MissionMonteCarlo:
         (N,) each lane's seed of its noise and gust streams.
     required : float or None
         The share that must complete (``supervisor.mission.envelope.required``).
+    skipped : str
+        Why the missions were not flown (empty: they were).
     sample_time : float
         [s].
     initial : int
@@ -81,6 +83,12 @@ class MissionMonteCarlo:
     required: float | None
     sample_time: float = 0.01
     initial: int = 0
+    skipped: str = ""
+
+    @property
+    def run(self) -> bool:
+        """Whether the missions were flown (False: :attr:`skipped` says why not)."""
+        return not self.skipped
 
     @property
     def missions(self) -> int:
@@ -89,7 +97,12 @@ class MissionMonteCarlo:
 
     @property
     def passed(self) -> bool:
-        """Every lane bit-exact, and at least the required share completed."""
+        """Every lane bit-exact, and at least the required share completed.
+
+        Not flown (:attr:`skipped`): True without a required share, else False.
+        """
+        if self.skipped:
+            return self.required is None
         ok = self.batch.bit_exact or self.missions == 0
         return ok and (self.required is None or self.verdict.share >= self.required)
 
@@ -117,6 +130,8 @@ class MissionMonteCarlo:
     def verdict_line(self) -> str:
         """One sentence for the CLI and the report."""
         b, v = self.batch, self.verdict
+        if self.skipped:
+            return f"Monte Carlo of the mission: NOT RUN: {self.skipped}."
         if not self.missions:
             return "Monte Carlo of the mission: not run (0 missions)."
         if b.checked:
@@ -249,6 +264,14 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
     sup = sb.config.supervisor
     assert sup is not None
     n = sup.mission.monte_carlo if n is None else n
+    why = unsupported(sb)
+    if why and n:
+        outs = plant_family(sb).outputs
+        none = _empty(sb, [s for s, _b in bounds(sb, outs)[0]])
+        return MissionMonteCarlo(none, judge(sb, none, outs),
+                                 plan(sb.config, condition_variants(sb), 0), {},
+                                 np.zeros(0, dtype=np.int64), sup.mission.envelope.required,
+                                 sb.ir.sample_time, sb.ir.initial, why)
     fam = plant_family(sb)
     variants = condition_variants(sb)
     study = plan(sb.config, variants, n)

@@ -407,8 +407,8 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
                          run.first_mismatch, family.description, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
-                         tuple(per_mode), rate_limit=run.rate,
-                         environment=_environment_labels(sb), requirements=reqs)
+                         tuple(per_mode), rate_limit=run.rate, requirements=reqs,
+                         environment=_environment_labels(sb))
 
 
 def _environment_labels(sb: SupervisorBuild) -> dict[str, Any] | None:

@@ -213,6 +213,21 @@ def mission_signals(sb: SupervisorBuild, plant: LanePlant
             [plant.inputs.index(c) for c in ir.cmd_names], ir.ref_names.index(f"{SPEED}_ref"))
 
 
+def unsupported(sb: SupervisorBuild) -> str:
+    """Why the batch path cannot fly this supervisor (empty: it can).
+
+    The supervisor's batch reference does not yet replay a mode's reference shaper
+    (``codegen.reference_shaper``: its hand-over at a switch, its state in the recorded C
+    state): such a supervisor is refused, never flown unchecked.
+    """
+    shaped = [sb.ir.modes[i].name for i in sb.ir.shaped_modes]
+    if not shaped:
+        return ""
+    return (f"the batch path does not replay the reference shaper yet (codegen."
+            f"reference_shaper: modes {', '.join(shaped)}); cdmgen verify flies the mission "
+            f"with it, one lane")
+
+
 # the plant of a diverging lane overflows (and its casts to float32): expected, and counted
 @np.errstate(over="ignore", invalid="ignore")
 def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
@@ -249,6 +264,9 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     -------
     MissionBatch
     """
+    why = unsupported(sb)
+    if why:
+        raise ConfigError(why, key="codegen.reference_shaper", source=sb.config.source.name)
     t_start, cpu_start = time.perf_counter(), time.thread_time()
     ir = sb.ir
     sup = sb.config.supervisor

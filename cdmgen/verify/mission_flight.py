@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from .mission_batch import Sensors
 from .mission_envlanes import mission_lanes
@@ -34,7 +33,7 @@ Snapshot = tuple[tuple[int, ...], Any]
 def copy_state(st: SupState) -> SupState:
     """A deep copy of a supervisor state (the reference mutates its state in place)."""
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
-                    [State(list(m.x), list(m.cmd), m.fault_count, m.status) for m in st.modes],
+                    [m.copy() for m in st.modes],
                     rate=st.rate)
 
 

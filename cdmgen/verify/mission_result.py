@@ -93,8 +93,8 @@ class MissionResult:
     mode_scenarios: tuple[ModeScenario, ...]
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
-    environment: dict[str, Any] | None = None
     requirements: tuple[tuple[str, Outcome], ...] = ()   # per mode, its sampled-data loop's
+    environment: dict[str, Any] | None = None
 
     @property
     def passed(self) -> bool:

@@ -147,7 +147,7 @@ def decode_state(lay: SupLayout, ir: SupervisorIR, raw: bytes) -> Snapshot:
         nx = ir.modes[m].controller.nx
         n = ml.nxa + ir.nu
         xs = struct.unpack(f"<{n}{f}", raw[at:at + lay.size * n])
-        vals += [*xs[:nx], *xs[ml.nxa:]]
+        vals += [*xs[:nx], *xs[ml.nxa:], *ml.shaper_values(raw[at:at + ml.state_size])]
         fc, stt = struct.unpack("<IB", raw[at + lay.size * n:at + lay.size * n + 5])
         ints += [fc, stt]
     return tuple(ints), _float_bits(vals, ir.dtype)
@@ -186,6 +186,9 @@ class EmulatedSupervisor:
             body = self._reals([*xs, *ms.cmd]) + struct.pack(
                 "<IB", ms.fault_count & UINT32_MAX, ms.status & 0xFF)
             raw[at:at + len(body)] = body
+            if ml.ns:
+                sh = ml.shaper_bytes(ms.sy, ms.sd)
+                raw[at + ml.shaper:at + ml.shaper + len(sh)] = sh
         raw[lay.cmd:lay.cmd + lay.size * ir.nu] = self._reals(st.cmd)
         raw[lay.count:lay.count + 2 * ir.nt] = struct.pack(f"<{ir.nt}H", *st.count)
         raw[lay.mode] = st.mode & 0xFF

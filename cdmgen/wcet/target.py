@@ -3,8 +3,10 @@
 The arguments live in the image's ``cdmgen_arena``: the state struct first, laid out as the
 AAPCS lays out ``name_state_t`` (``x[max(NX, 1)]``, ``cmd[NU]`` of the real type,
 ``uint32_t fault_count``, ``uint8_t status``, padded to the real type's alignment), then
-``ref``, ``meas``, ``cmd`` and ``hold`` arrays. A wrong layout cannot pass unnoticed: every
-step's outputs and state are compared with the reference bit for bit.
+``ref``, ``meas``, ``cmd`` and ``hold`` arrays. With a reference shaper the struct ends with
+``sy[NS]`` and ``sd[NS]`` (aligned to the real type after ``status``). A wrong layout
+cannot pass unnoticed: every step's outputs and state are compared with the reference bit
+for bit.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ class Layout:
     meas: int
     cmd: int
     hold: int
+    ns: int = 0        # shaped references (the state's sy[NS], sd[NS] after status)
+    shaper: int = -1   # offset of sy[] in the state (-1: no reference shaper)
 
     @classmethod
     def of(cls, ir: ControllerIR) -> Layout:
@@ -43,13 +47,29 @@ class Layout:
         rs = 4 if ir.dtype == "float32" else 8
         nxa = max(ir.nx, 1)
         state = _align(rs * (nxa + ir.nu) + 4 + 1, rs)
+        shaper = -1
+        if ir.ns:
+            shaper = state
+            state = shaper + 2 * rs * ir.ns
         ref = _align(state, 8)
         meas = ref + _align(rs * max(ir.nr, 1), 8)
         cmd = meas + _align(rs * max(ir.ny, 1), 8)
         hold = cmd + _align(rs * ir.nu, 8)
         if hold + rs * ir.nu > ARENA_BYTES:
             raise ValueError("controller too large for the harness arena")
-        return cls("f" if rs == 4 else "d", rs, nxa, state, ref, meas, cmd, hold)
+        return cls("f" if rs == 4 else "d", rs, nxa, state, ref, meas, cmd, hold, ir.ns,
+                   shaper)
+
+    def shaper_bytes(self, sy: Sequence[float], sd: Sequence[float]) -> bytes:
+        """The state's ``sy[]`` and ``sd[]`` (empty without a shaper)."""
+        vals = [*(list(sy) or [0.0] * self.ns), *(list(sd) or [0.0] * self.ns)]
+        return struct.pack(f"<{2 * self.ns}{self.real}", *vals) if self.ns else b""
+
+    def shaper_values(self, raw: bytes) -> tuple[float, ...]:
+        """``sy[]`` then ``sd[]`` from a state's bytes (empty without a shaper)."""
+        if not self.ns:
+            return ()
+        return struct.unpack_from(f"<{2 * self.ns}{self.real}", raw, self.shaper)
 
 
 @dataclass(frozen=True)
@@ -122,25 +142,27 @@ class EmulatedController:
         return r0 - (1 << 32) if r0 & 0x80000000 else r0
 
     def set_state(self, x: Sequence[float], cmd: Sequence[float], fault_count: int,
-                  status: int) -> None:
-        """Write the whole state struct."""
+                  status: int, sy: Sequence[float] = (), sd: Sequence[float] = ()) -> None:
+        """Write the whole state struct (the shaper's ``sy``, ``sd``: zeros when empty)."""
         lay = self.lay
         xs = list(x) + [0.0] * (lay.nxa - len(x))
         raw = self._reals([*xs, *cmd]) + struct.pack("<IB", fault_count & 0xFFFFFFFF,
                                                      status & 0xFF)
         self.emu.write(self.base, raw)
+        if lay.ns:
+            self.emu.write(self.base + lay.shaper, lay.shaper_bytes(sy, sd))
 
     def snapshot(self) -> tuple[int, ...]:
         """State bits as :class:`cdmgen.verify.loop.RefController` gives them."""
         lay = self.lay
         ir = self.ir
         n = lay.nxa + ir.nu
-        raw = self.emu.read(self.base, lay.size * n + 5)
+        raw = self.emu.read(self.base, lay.state_size)
         vals = struct.unpack(f"<{n}{lay.real}", raw[:lay.size * n])
-        fc, st = struct.unpack("<IB", raw[lay.size * n:])
+        fc, st = struct.unpack("<IB", raw[lay.size * n:lay.size * n + 5])
         x = vals[:ir.nx]
         c = vals[lay.nxa:]
-        return (*(bits(v, ir.dtype) for v in x), *(bits(v, ir.dtype) for v in c), fc, st)
+        return (*(bits(v, ir.dtype) for v in (*x, *c, *lay.shaper_values(raw))), fc, st)
 
 
 __all__ = ["EmulatedController", "Layout", "StepResult"]
