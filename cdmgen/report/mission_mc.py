@@ -87,7 +87,7 @@ class MissionMonteCarlo:
 
     @property
     def run(self) -> bool:
-        """Whether the missions were flown (False: :attr:`skipped` says why not)."""
+        """Whether the missions were flown (False: ``skipped`` says why not)."""
         return not self.skipped
 
     @property
@@ -99,7 +99,7 @@ class MissionMonteCarlo:
     def passed(self) -> bool:
         """Every lane bit-exact, and at least the required share completed.
 
-        Not flown (:attr:`skipped`): True without a required share, else False.
+        Not flown (``skipped``): True without a required share, else False.
         """
         if self.skipped:
             return self.required is None
@@ -151,7 +151,7 @@ class MissionMonteCarlo:
                 f"within the envelope{req}; worst: {self.describe(v.worst)}.")
 
     def failed_lines(self) -> list[str]:
-        """The lanes that left the envelope, worst first (at most :data:`SHOWN`)."""
+        """The lanes that left the envelope, worst first (at most ``SHOWN``, 5)."""
         v = self.verdict
         bad = np.flatnonzero(~v.completed)
         order = bad[np.argsort(-v.usage[bad], kind="stable")]
