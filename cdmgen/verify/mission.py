@@ -38,7 +38,10 @@ from .batch import run_scenarios
 from .compile import CModule, load
 from .environment import resolve
 from .loop import Scenario
-from .mission_env import mission_environment, mission_side
+from .mission_batch import Sensors
+from .mission_env import mission_environment
+from .mission_envlanes import mission_lanes
+from .mission_lanes import LanePlant
 from .mission_plant import (
     SPEED,
     PlantFamily,
@@ -148,14 +151,21 @@ def _exact_possible(ref: SupervisorReference, st: SupState, dst: int, v: list[An
     return ok, grid
 
 
-def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
-    """The mission with the C driving the plant and the reference in lockstep."""
+def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
+        plant: LanePlant | None = None, max_steps: int | None = None,
+        sensors: Sensors | None = None) -> _Run:
+    """The mission with the C driving the plant and the reference in lockstep.
+
+    ``plant`` is one lane of a mission plant and ``sensors`` its sensors (default: the
+    config's, :func:`~cdmgen.verify.mission_envlanes.mission_lanes`); the batch mission flies
+    N lanes of the same. ``max_steps``: only the mission's first steps.
+    """
     ir = sb.ir
     sup = sb.config.supervisor
     assert sup is not None
     m = sup.mission
     t = ir.sample_time
-    n = round(m.duration / t)
+    n = round(m.duration / t) if max_steps is None else min(max_steps, round(m.duration / t))
     tt: Any = np.arange(n) * t
     uref = speed_reference(m, tt)
     if f"{SPEED}_ref" not in ir.ref_names or SPEED not in ir.meas_names:
@@ -172,7 +182,6 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         windows.append((ir.meas_names.index(sig), k0, k1))
     y_idx = [family.outputs.index(s) for s in ir.meas_names]
     u_idx = [family.inputs.index(c) for c in ir.cmd_names]
-    i_speed = family.states.index(SPEED)
     limits = [(c.low, c.high) for c in ir.modes[0].controller.commands]
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
     ffi, lib = mod.ffi, mod.lib
@@ -184,8 +193,9 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     getattr(lib, f"{ir.name}_init")(s)
     ref = SupervisorReference(ir)
     st = ref.init()
-    x = np.zeros(len(family.states))
-    u_plant = np.zeros(len(family.inputs))
+    if plant is None:
+        plant, sensors = mission_lanes(sb, family, 1, mod=mod)
+    u_plant = np.zeros((len(family.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * ir.nu
     run = _Run(steps=n)
@@ -193,16 +203,11 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     prev = [f(0.0)] * ir.nu
     rate = RateCheck(ir) if ir.rate_limit is not None else None
     since = -1  # steps since the last switch (-1: none yet)
-    side = mission_side(sb, family, y_idx)
     for k in range(n):
-        if side is None:
-            y = family.c @ x
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
-        else:   # servos, sensors and gusts on the plant side (verify.actuators ...)
-            y = side.outputs()
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f,
-                                     side.measure(y))
-            x = side.plant_state
+        y = plant.output()[:, 0]
+        # servos, sensors and gusts on the plant side (verify.actuators ...)
+        sensed = None if sensors is None else sensors(k, y[y_idx][:, None])[:, 0]
+        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f, sensed)
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
         for i, v in enumerate(meas):
@@ -256,20 +261,15 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         run.y.append(y)
         run.cmd.append(cmd_c)
         run.modes.append(int(s.mode))
-        if not np.all(np.isfinite(x)):
+        if not plant.finite()[0]:
             run.failures.append(f"the plant is not finite from step {k}")
             run.steps = k + 1
             break
         applied = cmd_c
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
-        u_plant[u_idx] = applied
-        if side is None:
-            phi_m, gam = family.step_matrices(float(x[i_speed]))
-            x = phi_m @ x + gam @ u_plant
-        else:
-            side.update(u_plant, float(x[i_speed]))
-            x = side.plant_state
+        u_plant[u_idx, 0] = applied
+        plant.advance(u_plant)
         if len(run.failures) > 20:
             break
     run.seen = [list(p) for p in st.seen]

@@ -1,14 +1,15 @@
 """The supervisor mission's plant side with servos, sensors and gusts (``verify.actuators`` ...).
 
 The mission plant (:mod:`cdmgen.verify.mission_plant`: the conditions' plants interpolated
-in speed, exact ZOH at each step's speed) gains what :mod:`cdmgen.verify.environment` adds
-to a single loop: the servos as plant states (the rate limit over sub-steps), the Dryden
-gusts through the velocity derivatives, the sensors on the supervisor's measurements. The C
-flight and the reference flight (:func:`cdmgen.verify.mission_flight.fly_mission`) step one
-:class:`MissionSide` each, with the same seeds: the same noise and gusts, so the plant
-trajectories are equal whenever the commands are.
+in speed) gains what :mod:`cdmgen.verify.environment` adds to a single loop: the servos as
+plant states (the rate limit over sub-steps), the Dryden gusts through the velocity
+derivatives, the sensors on the supervisor's measurements. :func:`mission_environment`
+resolves them against the supervisor; every mission flight (the C flight, the reference
+flight :func:`cdmgen.verify.mission_flight.fly_mission`, the Monte Carlo's lanes) flies
+them over lanes (:mod:`cdmgen.verify.mission_envlanes`), with the same seeds: the same
+noise and gusts, so the plant trajectories are equal whenever the commands are.
 
-Without the config keys :func:`mission_side` is None and the flights are today's.
+Without the config keys :func:`mission_environment` is None and the flights are today's.
 """
 
 from __future__ import annotations
@@ -19,12 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.discretize import zoh_plant
-from ..plant.actuators import Servo, limit
-from ..plant.sensors import Sensor, SensorBank
-from ..plant.turbulence import Dryden, GustField
-from .environment import N_GUST, RATE_SUBSTEPS, LoopEnvironment
-from .mission_plant import SPEED_GRID, PlantFamily
+from ..plant.actuators import Servo
+from ..plant.sensors import Sensor
+from ..plant.turbulence import Dryden
+from .environment import RATE_SUBSTEPS, LoopEnvironment
+from .mission_plant import PlantFamily
 
 Array = NDArray[np.float64]
 
@@ -83,90 +83,3 @@ def mission_environment(sb: SupervisorBuild, family: PlantFamily) -> LoopEnviron
     return LoopEnvironment(tuple(servos), tuple(sensors[m] for m in ir.meas_names), dryden,
                            tuple(family.states), cfg.verify.seed, gust_seed,
                            RATE_SUBSTEPS if limited else 1, labels)
-
-
-class MissionSide:
-    """One mission flight's plant side: scheduled plant, servos, gusts and sensors.
-
-    The Dryden spectra use the hover trim's speed, ``max(airspeed, W20)`` = W20, throughout
-    (the bundled mission's 15 ft/s stays below W20 of every intensity, 25 ft/s and more).
-
-    Parameters
-    ----------
-    env : LoopEnvironment
-        From :func:`mission_environment`.
-    family : PlantFamily
-        The mission plant.
-    y_idx : list of int
-        Per supervisor measurement, its plant output.
-    """
-
-    def __init__(self, env: LoopEnvironment, family: PlantFamily, y_idx: list[int]) -> None:
-        self.env = env
-        self.family = family
-        self.n0 = len(family.states)
-        a, b = family.continuous(family.speeds[0])
-        c = family.c
-        aa, _bb, cc, _dd = env.augmented((a, b, c, np.zeros((c.shape[0], b.shape[1]))))
-        self.n = aa.shape[0]
-        self.c = cc
-        self.x = np.zeros(self.n)
-        self.u = np.zeros(b.shape[1] + N_GUST)
-        self.y_idx = y_idx
-        self.h = family.sample_time / env.substeps
-        self._cache: dict[float, tuple[Array, Array]] = {}
-        self._ys, self._vs = env.servo_rows(self.n0)
-        self._rate = np.array([[np.inf if s.rate_limit is None else s.rate_limit]
-                               for _j, s in env.servos])
-        self._limited = bool(np.any(np.isfinite(self._rate)))
-        self.sensors = SensorBank(env.sensors, env.seed, [0])
-        self.gusts = None if env.turbulence is None else GustField(
-            env.turbulence, family.sample_time, env.gust_seed, [0])
-
-    @property
-    def plant_state(self) -> Array:
-        """The plant's own states (without the servos)."""
-        return self.x[:self.n0]
-
-    def outputs(self) -> Array:
-        """The true plant outputs."""
-        out: Array = self.c @ self.x
-        return out
-
-    def measure(self, y: Array) -> Array:
-        """The sensors' readings of the supervisor's measurements (float64)."""
-        return self.sensors.measure(y[self.y_idx][:, None])[:, 0]
-
-    def _matrices(self, speed: float) -> tuple[Array, Array]:
-        s = self.family.speeds
-        v = min(max(speed, s[0]), s[-1]) if np.isfinite(speed) else s[0]
-        key = round(v / SPEED_GRID) * SPEED_GRID
-        if key not in self._cache:
-            a, b = self.family.continuous(key)
-            aa, bb, _c, _d = self.env.augmented((a, b, self.family.c,
-                                                 np.zeros((self.family.c.shape[0],
-                                                           b.shape[1]))))
-            self._cache[key] = zoh_plant(aa, bb, self.h)
-        return self._cache[key]
-
-    def update(self, u_plant: Array, speed: float) -> None:
-        """Advance one frame with the plant inputs held, the plant scheduled at ``speed``."""
-        m = u_plant.shape[0]
-        self.u[:m] = u_plant
-        self.u[m:] = self.gusts.step()[:, 0] if self.gusts is not None else 0.0
-        phi, gam = self._matrices(speed)
-        for _ in range(self.env.substeps):
-            y_prev = self.x[self._ys][:, None].copy() if self._limited else None
-            self.x = phi @ self.x + gam @ self.u
-            if y_prev is not None:
-                ys = self.x[self._ys][:, None]
-                vs = self.x[self._vs][:, None]
-                limit(ys, vs, y_prev, self._rate, self.h)
-                self.x[self._ys], self.x[self._vs] = ys[:, 0], vs[:, 0]
-
-
-def mission_side(sb: SupervisorBuild, family: PlantFamily, y_idx: list[int]
-                 ) -> MissionSide | None:
-    """The plant side of a mission flight; None without servos, sensors and gusts."""
-    env = mission_environment(sb, family)
-    return None if env is None else MissionSide(env, family, y_idx)
