@@ -33,8 +33,16 @@ MAX_TRANSITIONS = 64
 MAX_DWELL = 65535  # the dwell counters are uint16_t
 #: the largest rate [command units per second]: a step of 1e30 is no limit
 MAX_RATE = 1e30
-#: the mission's phases (``failures[i].phase``)
+#: the short form's phases (``failures[i].phase``)
 PHASES = ("hover", "accelerate", "cruise", "decelerate", "hover_again")
+#: the mission plants (``supervisor.mission.plant``)
+MISSION_PLANTS = ("linear", "nonlinear")
+MAX_PHASES = 32
+#: the longest mission [s]
+MAX_MISSION = 7200.0
+#: the default attitude bound [rad]: 30 deg, ArduPilot's default ANGLE_MAX (an assumption:
+#: state the vehicle's own under supervisor.mission.envelope.max_abs)
+DEFAULT_ATTITUDE = 0.5235987755982988
 
 
 @dataclass
@@ -144,21 +152,95 @@ class FailureSpec:
 
 
 @dataclass(frozen=True)
+class PhaseSpec:
+    """``supervisor.mission.phases[i]``: one phase of the mission and its references.
+
+    Attributes
+    ----------
+    name : str
+        The phase's name (``failures[].phase`` names it).
+    duration : float
+        [s].
+    speed : float or None
+        The speed reference at the end of the ramp [unit of the speed signal]: it ramps
+        linearly from its value at the start of the phase over ``ramp`` s, then holds. None:
+        held.
+    turn : float or None
+        A heading change [deg, positive right] flown through the yaw-rate reference: a
+        trapezoid that rises over ``ramp`` s, holds and falls over the last ``ramp`` s, its
+        integral over the phase the turn. None: no turn (the yaw-rate reference is 0).
+    ramp : float
+        [s]: the speed's ramp, the yaw rate's rise and fall.
+    key : str
+        Config key (``supervisor.mission.phases[3]``).
+    """
+
+    name: str
+    duration: float
+    speed: float | None = None
+    turn: float | None = None
+    ramp: float = 0.0
+    key: str = ""
+
+
+@dataclass(frozen=True)
+class EnvelopeSpec:
+    """``supervisor.mission.envelope``: what a flown mission must stay within.
+
+    ``cdmgen verify`` fails the mission when its plant leaves it (besides its other checks).
+
+    Attributes
+    ----------
+    max_abs : tuple of (str, float) or None
+        Plant output name and the largest ``|y|`` allowed [its unit; rad for phi, theta].
+        None: phi and theta within 30 deg (ArduPilot's default ANGLE_MAX, an assumption)
+        where the plant has them.
+    pinned : float
+        The longest a command may stay at one of its limits [s] (default 1 s, an assumption).
+    end_speed_share : float
+        The largest final speed error, a share of the cruise speed (default 0.05).
+    heading_error : float
+        The largest difference between a turning phase's heading change and its commanded
+        ``turn`` [deg] (default 10 deg, an assumption; checked on a plant with a heading).
+    stated : tuple of str
+        The keys the config states (the others are defaults: assumptions, said so).
+    key : str
+        Config key (for messages).
+    """
+
+    max_abs: tuple[tuple[str, float], ...] | None = None
+    pinned: float = 1.0
+    end_speed_share: float = 0.05
+    heading_error: float = 10.0
+    stated: tuple[str, ...] = ()
+    key: str = "supervisor.mission.envelope"
+
+
+@dataclass(frozen=True)
 class MissionSpec:
     """``supervisor.mission``: what ``cdmgen verify`` flies.
 
-    Hover ``hover`` s, accelerate to ``speed`` in ``ramp`` s (a ramp of the speed reference),
-    cruise ``cruise`` s, decelerate in ``ramp`` s, hover ``hover`` s; sensor failures within
-    those phases.
+    Either a list of phases (:class:`PhaseSpec`: each a duration, a speed to ramp to, a
+    turn) or the short form: hover ``hover`` s, accelerate to ``speed`` in ``ramp`` s (a
+    ramp of the speed reference), cruise ``cruise`` s, decelerate in ``ramp`` s, hover
+    ``hover`` s. Sensor failures within those phases.
 
     Attributes
     ----------
     speed : float
-        Cruise speed reference [unit of the speed signal, ft/s for the R-50].
+        Cruise speed [unit of the speed signal, ft/s for the R-50]: the short form's speed
+        reference, or the largest speed the phases ask for.
     hover, ramp, cruise : float
-        Phase durations [s].
+        The short form's phase durations [s].
     failures : tuple of FailureSpec
         The sensor failures.
+    phase_list : tuple of PhaseSpec
+        The phases as the config lists them (empty: the short form).
+    plant : str
+        ``linear`` (the conditions' plants interpolated in speed) or ``nonlinear`` (the 6-DOF
+        R-50).
+    envelope : EnvelopeSpec
+        What the flight must stay within.
     """
 
     speed: float = 15.0
@@ -166,17 +248,39 @@ class MissionSpec:
     ramp: float = 20.0
     cruise: float = 40.0
     failures: tuple[FailureSpec, ...] = ()
+    phase_list: tuple[PhaseSpec, ...] = ()
+    plant: str = "linear"
+    envelope: EnvelopeSpec = field(default_factory=EnvelopeSpec)
+
+    @property
+    def phases(self) -> tuple[PhaseSpec, ...]:
+        """The phases: the config's, or the short form's five (:data:`PHASES`)."""
+        if self.phase_list:
+            return self.phase_list
+        return (PhaseSpec(PHASES[0], self.hover),
+                PhaseSpec(PHASES[1], self.ramp, speed=self.speed, ramp=self.ramp),
+                PhaseSpec(PHASES[2], self.cruise),
+                PhaseSpec(PHASES[3], self.ramp, speed=0.0, ramp=self.ramp),
+                PhaseSpec(PHASES[4], self.hover))
 
     @property
     def duration(self) -> float:
         """Total mission time [s]."""
-        return 2 * self.hover + 2 * self.ramp + self.cruise
+        return self.phase_times()[self.phases[-1].name][1]
+
+    @property
+    def turns(self) -> bool:
+        """Whether a phase turns (the mission flies a yaw-rate reference)."""
+        return any(p.turn is not None for p in self.phases)
 
     def phase_times(self) -> dict[str, tuple[float, float]]:
-        """Start and end [s] of each phase of :data:`PHASES`."""
-        t = [0.0, self.hover, self.hover + self.ramp, self.hover + self.ramp + self.cruise,
-             self.hover + 2 * self.ramp + self.cruise, self.duration]
-        return {p: (t[i], t[i + 1]) for i, p in enumerate(PHASES)}
+        """Start and end [s] of each phase, by name, in order."""
+        out = {}
+        t = 0.0
+        for p in self.phases:
+            out[p.name] = (t, t + p.duration)
+            t = t + p.duration
+        return out
 
 
 @dataclass(frozen=True)
@@ -412,13 +516,24 @@ def _mission(node: Node | None) -> MissionSpec:
             raise n.error(f"must be at most 3600 ({v:g} given)")
         return v
 
-    m = MissionSpec(speed=num("speed", base.speed), hover=num("hover", base.hover),
-                    ramp=num("ramp", base.ramp), cruise=num("cruise", base.cruise))
+    ph = node.child("phases")
+    if ph is not None:
+        for k in ("speed", "hover", "ramp", "cruise"):
+            if node.has(k):
+                raise node.req(k).error("give either the phases or the short form (speed, "
+                                        "hover, ramp, cruise), not both")
+        plist = _phases(ph)
+        speeds = [abs(p.speed) for p in plist if p.speed is not None]
+        m = MissionSpec(speed=max(speeds, default=0.0), phase_list=plist)
+    else:
+        m = MissionSpec(speed=num("speed", base.speed), hover=num("hover", base.hover),
+                        ramp=num("ramp", base.ramp), cruise=num("cruise", base.cruise))
+    names = tuple(p.name for p in m.phases)
     failures = []
     fl = node.child("failures")
     for fnode in (fl.items(max_len=32) if fl is not None else ()):
         fnode.mapping()
-        phase = fnode.req("phase").string(PHASES)
+        phase = fnode.req("phase").string(names)
         at = fnode.req("at").number(nonnegative=True)
         length = fnode.req("length").number(positive=True)
         start, end = m.phase_times()[phase]
@@ -427,4 +542,78 @@ def _mission(node: Node | None) -> MissionSpec:
                               f"{phase} phase ({end - start:g} s)")
         failures.append(FailureSpec(fnode.req("signal").identifier("signal name"), phase, at,
                                     length))
-    return replace(m, failures=tuple(failures))
+    pl = node.child("plant")
+    return replace(m, failures=tuple(failures),
+                   plant=pl.string(MISSION_PLANTS) if pl is not None else "linear",
+                   envelope=_envelope(node.child("envelope")))
+
+
+def _phases(node: Node) -> tuple[PhaseSpec, ...]:
+    """``supervisor.mission.phases``: ``[{name, duration, speed, turn, ramp}, ...]``."""
+    out: list[PhaseSpec] = []
+    total = 0.0
+    for pnode in node.items(min_len=1, max_len=MAX_PHASES):
+        pnode.mapping()
+        name = pnode.req("name").identifier("phase name")
+        if name in [p.name for p in out]:
+            raise pnode.req("name").error(f"phase {name!r} is named twice")
+        dn = pnode.req("duration")
+        duration = dn.number(positive=True)
+        if not duration <= 3600:
+            raise dn.error(f"must be at most 3600 ({duration:g} given)")
+        total += duration
+        if total > MAX_MISSION:
+            raise dn.error(f"the phases last more than {MAX_MISSION:g} s")
+        sp = pnode.child("speed")
+        speed = sp.number() if sp is not None else None
+        if speed is not None and sp is not None and not abs(speed) <= 1000:
+            raise sp.error(f"must be within +/-1000 ({speed:g} given)")
+        tn = pnode.child("turn")
+        turn = tn.number() if tn is not None else None
+        if tn is not None and turn is not None and not (0 < abs(turn) <= 720):
+            raise tn.error(f"must be a heading change of at most 720 deg, not 0 ({turn:g} "
+                           "given)")
+        rn = pnode.child("ramp")
+        if rn is not None:
+            ramp = rn.number(positive=True)
+            most = duration / 2 if turn is not None else duration
+            if not ramp <= most:
+                raise rn.error(f"must be at most {most:g} s ("
+                               + ("half the phase: the yaw rate rises and falls within it"
+                                  if turn is not None else "the phase") + f"; {ramp:g} given)")
+        else:
+            ramp = duration / 4 if turn is not None else duration
+        out.append(PhaseSpec(name, duration, speed, turn, ramp, pnode.key))
+    return tuple(out)
+
+
+def _envelope(node: Node | None) -> EnvelopeSpec:
+    """``supervisor.mission.envelope``: ``{max_abs: {OUTPUT: BOUND}, pinned, ...}``."""
+    if node is None:
+        return EnvelopeSpec()
+    node.mapping()
+    ma = node.child("max_abs")
+    max_abs = None
+    if ma is not None:
+        if not isinstance(ma.value, dict) or not ma.value:
+            raise ma.error("must map plant outputs to the largest |value| allowed, e.g. "
+                           "{phi: 0.5, theta: 0.5} (rad)")
+        items = []
+        for sig in ma.value:
+            why = check_c_identifier(str(sig), "signal name")
+            if why:
+                raise ma.req(sig).error(why)
+            items.append((str(sig), ma.req(sig).number(positive=True)))
+        max_abs = tuple(items)
+    base = EnvelopeSpec()
+    pn = node.child("pinned")
+    es = node.child("end_speed_share")
+    he = node.child("heading_error")
+    share = es.number(positive=True) if es is not None else base.end_speed_share
+    if es is not None and not share <= 1.0:
+        raise es.error(f"must be at most 1 ({share:g} given)")
+    heading = he.number(positive=True) if he is not None else base.heading_error
+    if he is not None and not heading <= 360:
+        raise he.error(f"must be at most 360 deg ({heading:g} given)")
+    return EnvelopeSpec(max_abs, pn.number(positive=True) if pn is not None else base.pinned,
+                        share, heading, tuple(k for k in node.value), node.key)

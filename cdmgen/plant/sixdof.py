@@ -51,8 +51,10 @@ controller period, deterministic float64 (see :func:`step`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,58 +121,11 @@ class SixDof:
         -------
         ndarray, shape (lanes, 18)
         """
-        P = self.p
-        g = P["g"]
-        q0, q1, q2, q3 = s[:, 3], s[:, 4], s[:, 5], s[:, 6]
-        uu, vv, ww = s[:, 7], s[:, 8], s[:, 9]
-        pp, qq, rr = s[:, 10], s[:, 11], s[:, 12]
-        a, b, c, d, rfb = s[:, 13], s[:, 14], s[:, 15], s[:, 16], s[:, 17]
-        dlat, dlon, dped, dcol = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
-        if wind is None:
-            ua, va, wa = uu, vv, ww
-        else:
-            ua, va, wa = uu - wind[:, 0], vv - wind[:, 1], ww - wind[:, 2]
+        d = rates(self, [s[:, i] for i in range(len(STATES))], [u[:, j] for j in range(4)],
+                  None if wind is None else [wind[:, j] for j in range(3)])
         out = np.empty_like(s)
-        # rotation body -> NED, R = R(q); the body-axis gravity is R^T [0, 0, g]
-        r11 = 1 - 2 * (q2 * q2 + q3 * q3)
-        r12 = 2 * (q1 * q2 - q0 * q3)
-        r13 = 2 * (q1 * q3 + q0 * q2)
-        r21 = 2 * (q1 * q2 + q0 * q3)
-        r22 = 1 - 2 * (q1 * q1 + q3 * q3)
-        r23 = 2 * (q2 * q3 - q0 * q1)
-        r31 = 2 * (q1 * q3 - q0 * q2)
-        r32 = 2 * (q2 * q3 + q0 * q1)
-        r33 = 1 - 2 * (q1 * q1 + q2 * q2)
-        out[:, 0] = r11 * uu + r12 * vv + r13 * ww
-        out[:, 1] = r21 * uu + r22 * vv + r23 * ww
-        out[:, 2] = r31 * uu + r32 * vv + r33 * ww
-        out[:, 3] = 0.5 * (-q1 * pp - q2 * qq - q3 * rr)
-        out[:, 4] = 0.5 * (q0 * pp + q2 * rr - q3 * qq)
-        out[:, 5] = 0.5 * (q0 * qq + q3 * pp - q1 * rr)
-        out[:, 6] = 0.5 * (q0 * rr + q1 * qq - q2 * pp)
-        # -omega x V: (r v - q w, p w - r u, q u - p v); hover thrust g along body -z
-        out[:, 7] = (rr * vv - qq * ww) + g * r31 + P["Xu"] * ua + P["Xa"] * a
-        out[:, 8] = (pp * ww - rr * uu) + g * r32 + P["Yv"] * va + P["Yb"] * b \
-            + P["Yped"] * dped
-        out[:, 9] = (qq * uu - pp * vv) + g * (r33 - 1.0) + P["Za"] * a + P["Zb"] * b \
-            + P["Zw"] * wa + P["Zr"] * rr + P["Zcol"] * dcol
-        out[:, 10] = P["Lu"] * ua + P["Lv"] * va + P["Lb"] * b + P["Lw"] * wa
-        out[:, 11] = P["Mu"] * ua + P["Mv"] * va + P["Ma"] * a + P["Mw"] * wa + P["Mcol"] * dcol
-        out[:, 12] = P["Nv"] * va + P["Np"] * pp + P["Nw"] * wa + P["Nr"] * rr \
-            + P["Nrfb"] * rfb + P["Nped"] * dped + P["Ncol"] * dcol
-        if self.inertia is not None:
-            ixx, iyy, izz = self.inertia
-            out[:, 10] -= (izz - iyy) / ixx * qq * rr
-            out[:, 11] -= (ixx - izz) / iyy * pp * rr
-            out[:, 12] -= (iyy - ixx) / izz * pp * qq
-        tf, ts = P["tau_f"], P["tau_s"]
-        out[:, 13] = (-a + P["Ab"] * b + P["Ac"] * c + P["Alat"] * dlat + P["Alon"] * dlon) / tf \
-            - qq
-        out[:, 14] = (-b + P["Ba"] * a + P["Bd"] * d + P["Blat"] * dlat + P["Blon"] * dlon) / tf \
-            - pp
-        out[:, 15] = (-c + P["Clon"] * dlon) / ts - qq
-        out[:, 16] = (-d + P["Dlat"] * dlat) / ts - pp
-        out[:, 17] = P["Kr"] * rr + P["Krfb"] * rfb
+        for i, v in enumerate(d):
+            out[:, i] = v
         return out
 
     def step(self, s: Array, u: Array, dt: float, substeps: int = 4,
@@ -199,17 +154,161 @@ class SixDof:
         -------
         ndarray, shape (lanes, 18)
         """
-        h = dt / substeps
-        x = s
-        for _ in range(substeps):
-            k1 = self.derivative(x, u, wind)
-            k2 = self.derivative(x + (0.5 * h) * k1, u, wind)
-            k3 = self.derivative(x + (0.5 * h) * k2, u, wind)
-            k4 = self.derivative(x + h * k3, u, wind)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        qn = np.sqrt(np.sum(x[:, 3:7] * x[:, 3:7], axis=1))
-        x[:, 3:7] /= qn[:, None]
-        return x
+        held = [u[:, j] for j in range(4)]
+        x = integrate(self, [s[:, i] for i in range(len(STATES))],
+                      [held] * (2 * substeps + 1), dt / substeps,
+                      None if wind is None else [wind[:, j] for j in range(3)])
+        return np.stack(x, axis=1)
+
+
+#: a state, input or wind as components: each a float (one run) or a ``(lanes,)`` array
+Parts = list[Any]
+
+
+def rates(model: SixDof, s: Sequence[Any], u: Sequence[Any], wind: Sequence[Any] | None
+          ) -> Parts:
+    """The state derivative by components (see the module's equations).
+
+    Each component is a float (one run, Python floats: fast) or a ``(lanes,)`` array, the
+    same expression in the same order either way, so a lane of a batch equals the run of
+    one bit for bit (elementwise IEEE operations, no fused multiply-add, no reductions).
+
+    Parameters
+    ----------
+    model : SixDof
+        Parameters (floats, or ``(lanes,)`` arrays with array components).
+    s : sequence
+        The 18 state components in the order of :data:`STATES`.
+    u : sequence
+        The 4 inputs ``d_lat, d_lon, d_ped, d_col``.
+    wind : sequence or None
+        The body-axis wind ``(u_g, v_g, w_g)`` [ft/s]; the aerodynamic terms see ``V - wind``.
+
+    Returns
+    -------
+    list
+        The 18 derivative components.
+    """
+    P = model.p
+    g = P["g"]
+    q0, q1, q2, q3 = s[3], s[4], s[5], s[6]
+    uu, vv, ww = s[7], s[8], s[9]
+    pp, qq, rr = s[10], s[11], s[12]
+    a, b, c, d, rfb = s[13], s[14], s[15], s[16], s[17]
+    dlat, dlon, dped, dcol = u[0], u[1], u[2], u[3]
+    if wind is None:
+        ua, va, wa = uu, vv, ww
+    else:
+        ua, va, wa = uu - wind[0], vv - wind[1], ww - wind[2]
+    # rotation body -> NED, R = R(q); the body-axis gravity is R^T [0, 0, g]
+    r11 = 1 - 2 * (q2 * q2 + q3 * q3)
+    r12 = 2 * (q1 * q2 - q0 * q3)
+    r13 = 2 * (q1 * q3 + q0 * q2)
+    r21 = 2 * (q1 * q2 + q0 * q3)
+    r22 = 1 - 2 * (q1 * q1 + q3 * q3)
+    r23 = 2 * (q2 * q3 - q0 * q1)
+    r31 = 2 * (q1 * q3 - q0 * q2)
+    r32 = 2 * (q2 * q3 + q0 * q1)
+    r33 = 1 - 2 * (q1 * q1 + q2 * q2)
+    pd = P["Lu"] * ua + P["Lv"] * va + P["Lb"] * b + P["Lw"] * wa
+    qd = P["Mu"] * ua + P["Mv"] * va + P["Ma"] * a + P["Mw"] * wa + P["Mcol"] * dcol
+    rd = P["Nv"] * va + P["Np"] * pp + P["Nw"] * wa + P["Nr"] * rr \
+        + P["Nrfb"] * rfb + P["Nped"] * dped + P["Ncol"] * dcol
+    if model.inertia is not None:
+        ixx, iyy, izz = model.inertia
+        pd = pd - (izz - iyy) / ixx * qq * rr
+        qd = qd - (ixx - izz) / iyy * pp * rr
+        rd = rd - (iyy - ixx) / izz * pp * qq
+    tf, ts = P["tau_f"], P["tau_s"]
+    return [
+        r11 * uu + r12 * vv + r13 * ww,
+        r21 * uu + r22 * vv + r23 * ww,
+        r31 * uu + r32 * vv + r33 * ww,
+        0.5 * (-q1 * pp - q2 * qq - q3 * rr),
+        0.5 * (q0 * pp + q2 * rr - q3 * qq),
+        0.5 * (q0 * qq + q3 * pp - q1 * rr),
+        0.5 * (q0 * rr + q1 * qq - q2 * pp),
+        # -omega x V: (r v - q w, p w - r u, q u - p v); hover thrust g along body -z
+        (rr * vv - qq * ww) + g * r31 + P["Xu"] * ua + P["Xa"] * a,
+        (pp * ww - rr * uu) + g * r32 + P["Yv"] * va + P["Yb"] * b + P["Yped"] * dped,
+        (qq * uu - pp * vv) + g * (r33 - 1.0) + P["Za"] * a + P["Zb"] * b
+        + P["Zw"] * wa + P["Zr"] * rr + P["Zcol"] * dcol,
+        pd,
+        qd,
+        rd,
+        (-a + P["Ab"] * b + P["Ac"] * c + P["Alat"] * dlat + P["Alon"] * dlon) / tf - qq,
+        (-b + P["Ba"] * a + P["Bd"] * d + P["Blat"] * dlat + P["Blon"] * dlon) / tf - pp,
+        (-c + P["Clon"] * dlon) / ts - qq,
+        (-d + P["Dlat"] * dlat) / ts - pp,
+        P["Kr"] * rr + P["Krfb"] * rfb,
+    ]
+
+
+def _sqrt(x: Any) -> Any:
+    """The correctly rounded square root of a float or an array (the same bits)."""
+    return math.sqrt(x) if isinstance(x, float) else np.sqrt(x)
+
+
+def integrate(model: SixDof, s: Sequence[Any], inputs: Sequence[Sequence[Any]], h: float,
+              wind: Sequence[Any] | None = None) -> Parts:
+    """Classical RK4 over sub-steps ``h`` with the inputs sampled at every half sub-step.
+
+    Sub-step ``i`` takes its inputs at its start, middle and end from ``inputs[2 i]``,
+    ``inputs[2 i + 1]`` and ``inputs[2 i + 2]`` (``2 n + 1`` samples for ``n`` sub-steps: an
+    actuator's exact trajectory at ``h / 2``, or one input held). The quaternion is
+    renormalised at the end. Components as :func:`rates` (floats or ``(lanes,)`` arrays).
+
+    Parameters
+    ----------
+    model : SixDof
+    s : sequence
+        The 18 state components.
+    inputs : sequence of sequences
+        ``2 n + 1`` samples of the 4 inputs.
+    h : float
+        Sub-step [s].
+    wind : sequence, optional
+        The body-axis wind, held.
+
+    Returns
+    -------
+    list
+        The 18 state components after ``n h``.
+    """
+    x = list(s)
+    half = 0.5 * h
+    sixth = h / 6.0
+    for i in range((len(inputs) - 1) // 2):
+        ua, um, ue = inputs[2 * i], inputs[2 * i + 1], inputs[2 * i + 2]
+        k1 = rates(model, x, ua, wind)
+        k2 = rates(model, [a + half * b for a, b in zip(x, k1, strict=True)], um, wind)
+        k3 = rates(model, [a + half * b for a, b in zip(x, k2, strict=True)], um, wind)
+        k4 = rates(model, [a + h * b for a, b in zip(x, k3, strict=True)], ue, wind)
+        x = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)]
+    qn = _sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+    for i in range(3, 7):
+        x[i] = x[i] / qn
+    return x
+
+
+def attitude(q0: Any, q1: Any, q2: Any, q3: Any) -> tuple[Any, Any, Any]:
+    """ZYX Euler angles ``(phi, theta, psi)`` [rad] of a quaternion's components.
+
+    The C library's ``atan2`` and ``asin`` (Python's :mod:`math`) on every lane, so that an
+    array lane equals the float of one run bit for bit (numpy's own vectorised
+    transcendental loops may round differently).
+    """
+    def one(a: float, b: float, c: float, d: float) -> tuple[float, float, float]:
+        return (math.atan2(2 * (a * b + c * d), 1 - 2 * (b * b + c * c)),
+                math.asin(min(max(2 * (a * c - d * b), -1.0), 1.0)),
+                math.atan2(2 * (a * d + b * c), 1 - 2 * (c * c + d * d)))
+
+    if isinstance(q0, float):
+        return one(q0, q1, q2, q3)
+    e = np.array([one(*v) for v in zip(q0.tolist(), q1.tolist(), q2.tolist(), q3.tolist(),
+                                       strict=True)]).reshape(-1, 3)
+    return e[:, 0], e[:, 1], e[:, 2]
 
 
 def quaternion(phi: Array, theta: Array, psi: Array) -> Array:

@@ -38,22 +38,23 @@ from .batch import run_scenarios
 from .compile import CModule, load
 from .environment import resolve
 from .loop import Scenario
-from .mission_env import mission_environment, mission_side
+from .mission_checks import FlightFigures, envelope_failures, flight_figures
+from .mission_env import mission_environment
 from .mission_plant import (
     SPEED,
     PlantFamily,
     failure_windows,
     phases,
     plant_family,
+    references,
     speed_reference,
     step_inputs,
 )
 from .mission_rate import RateCheck, RateFigures
 from .mission_result import MissionResult, ModeScenario, PhaseFigures, Switch
 from .mission_state import _describe, _float_bits, _light_copy, c_snapshot, ref_snapshot
+from .mission_vehicle import flight_plant
 
-#: the mission must end within this share of the cruise speed of its final reference
-END_SPEED_SHARE = 0.05
 NOMINAL = ("doublet + impulse", "reset mid-run (bumpless)")
 
 
@@ -108,6 +109,9 @@ class _Run:
     failures: list[str] = field(default_factory=list)
     seen: list[list[bool]] = field(default_factory=list)
     rate: RateFigures | None = None
+    plant: str = ""
+    nonlinear: bool = False
+    pose: list[Any] = field(default_factory=list)
 
 
 def _ulps(a: float, b: float, dtype: str) -> int:
@@ -148,21 +152,25 @@ def _exact_possible(ref: SupervisorReference, st: SupState, dst: int, v: list[An
     return ok, grid
 
 
-def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
-    """The mission with the C driving the plant and the reference in lockstep."""
+def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily,
+        max_steps: int | None = None) -> _Run:
+    """The mission with the C driving the plant and the reference in lockstep.
+
+    The plant is the config's (:func:`cdmgen.verify.mission_vehicle.flight_plant`);
+    ``max_steps``: only the mission's first steps.
+    """
     ir = sb.ir
     sup = sb.config.supervisor
     assert sup is not None
     m = sup.mission
     t = ir.sample_time
-    n = round(m.duration / t)
+    n = round(m.duration / t) if max_steps is None else min(max_steps, round(m.duration / t))
     tt: Any = np.arange(n) * t
-    uref = speed_reference(m, tt)
-    if f"{SPEED}_ref" not in ir.ref_names or SPEED not in ir.meas_names:
+    if SPEED not in ir.meas_names:
         raise ConfigError(f"the mission flies the speed {SPEED} (reference {SPEED}_ref): no mode "
                           "measures and tracks it", key="supervisor.mission",
                           source=sb.config.source.name)
-    i_ref = ir.ref_names.index(f"{SPEED}_ref")
+    refs_in = references(m, ir.ref_names, tt, sb.config.source.name)
     windows = []
     for i, (sig, k0, k1) in enumerate(failure_windows(m, t)):
         if sig not in ir.meas_names:
@@ -172,7 +180,6 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         windows.append((ir.meas_names.index(sig), k0, k1))
     y_idx = [family.outputs.index(s) for s in ir.meas_names]
     u_idx = [family.inputs.index(c) for c in ir.cmd_names]
-    i_speed = family.states.index(SPEED)
     limits = [(c.low, c.high) for c in ir.modes[0].controller.commands]
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
     ffi, lib = mod.ffi, mod.lib
@@ -184,25 +191,21 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
     getattr(lib, f"{ir.name}_init")(s)
     ref = SupervisorReference(ir)
     st = ref.init()
-    x = np.zeros(len(family.states))
-    u_plant = np.zeros(len(family.inputs))
+    plant = flight_plant(sb, family, y_idx)
+    u_plant = np.zeros((len(family.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * ir.nu
-    run = _Run(steps=n)
+    run = _Run(steps=n, plant=plant.description, nonlinear=plant.nonlinear)
     names = [mm.name for mm in ir.modes]
     prev = [f(0.0)] * ir.nu
     rate = RateCheck(ir) if ir.rate_limit is not None else None
     since = -1  # steps since the last switch (-1: none yet)
-    side = mission_side(sb, family, y_idx)
     for k in range(n):
-        if side is None:
-            y = family.c @ x
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
-        else:   # servos, sensors and gusts on the plant side (verify.actuators ...)
-            y = side.outputs()
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f,
-                                     side.measure(y))
-            x = side.plant_state
+        yy = plant.output()
+        y = yy[:, 0]
+        sensed = plant.measure(yy[y_idx])
+        refs, meas = step_inputs(k, y, y_idx, windows, refs_in, ir.nr, f,
+                                 None if sensed is None else sensed[:, 0])
         for i, v in enumerate(refs):
             c_ref[i] = float(v)
         for i, v in enumerate(meas):
@@ -256,20 +259,18 @@ def fly(sb: SupervisorBuild, mod: CModule, family: PlantFamily) -> _Run:
         run.y.append(y)
         run.cmd.append(cmd_c)
         run.modes.append(int(s.mode))
-        if not np.all(np.isfinite(x)):
-            run.failures.append(f"the plant is not finite from step {k}")
+        pose = plant.pose()
+        if pose is not None:
+            run.pose.append(pose[:, 0])
+        if not plant.finite():
+            run.failures.append(f"the plant is not finite from step {k}: it diverged")
             run.steps = k + 1
             break
         applied = cmd_c
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
-        u_plant[u_idx] = applied
-        if side is None:
-            phi_m, gam = family.step_matrices(float(x[i_speed]))
-            x = phi_m @ x + gam @ u_plant
-        else:
-            side.update(u_plant, float(x[i_speed]))
-            x = side.plant_state
+        u_plant[u_idx, 0] = applied
+        plant.advance(u_plant)
         if len(run.failures) > 20:
             break
     run.seen = [list(p) for p in st.seen]
@@ -332,14 +333,18 @@ def mode_scenarios(sb: SupervisorBuild, work: Path) -> list[ModeScenario]:
     return out
 
 
-def mission_failures(sb: SupervisorBuild, run: _Run, figs: list[PhaseFigures]) -> list[str]:
+def mission_failures(sb: SupervisorBuild, run: _Run, figs: list[PhaseFigures],
+                     flight: FlightFigures | None = None) -> list[str]:
     """Every check of a flown mission that failed (empty when none).
 
     A transition never taken, a guard never seen both true and false in its source mode,
     a switch that moved the command although an exact hand-over existed (or by more than
     one unit of the sum that rebuilds it), the end of the mission in another mode than the
-    initial one or off its speed reference, and what the run itself found (a command not
-    finite or out of its limits, a plant not finite).
+    initial one or off its speed reference (``envelope.end_speed_share`` of the cruise
+    speed), the envelope (:func:`cdmgen.verify.mission_checks.envelope_failures`: an
+    attitude beyond its bound, a command pinned at a limit too long, a turn off its heading
+    change; ``flight`` measured from the run when not given), and what the run itself found
+    (a command not finite or out of its limits, a plant that diverged).
     """
     ir = sb.ir
     sup = sb.config.supervisor
@@ -366,9 +371,15 @@ def mission_failures(sb: SupervisorBuild, run: _Run, figs: list[PhaseFigures]) -
     elif run.modes[-1] != ir.initial:
         failures.append(f"the mission ends in mode {names[run.modes[-1]]}, not in the initial "
                         f"mode {names[ir.initial]}")
-    if figs and figs[-1].speed_error_end > END_SPEED_SHARE * max(sup.mission.speed, 1e-9):
+    share = sup.mission.envelope.end_speed_share
+    if figs and not figs[-1].speed_error_end <= share * max(sup.mission.speed, 1e-9):
         failures.append(f"the mission ends {figs[-1].speed_error_end:.3g} off its speed "
-                        f"reference (more than {END_SPEED_SHARE:.0%} of the cruise speed)")
+                        f"reference (more than {share:.0%} of the cruise speed: "
+                        "supervisor.mission.envelope.end_speed_share)")
+    if run.y:
+        if flight is None:
+            flight = flight_figures(sb, plant_family(sb).outputs, run.y, run.cmd, run.pose)
+        failures += envelope_failures(flight)
     return failures
 
 
@@ -388,6 +399,8 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
         The switches, per-phase figures, coverage of transitions and guards, failures.
     """
     ir = sb.ir
+    sup = sb.config.supervisor
+    assert sup is not None
     family = plant_family(sb)
     with tempfile.TemporaryDirectory(prefix="cdmgen-mission-") as tmp:
         work = Path(tmp)
@@ -399,13 +412,16 @@ def verify_supervisor(sb: SupervisorBuild, src_dir: Path | None = None) -> Missi
     texts = tuple(f"{names[t.src]} -> {names[t.dst]} on {t.text} (dwell {t.dwell})"
                   for t in ir.transitions)
     figs = _phase_figures(sb, run, family) if run.y else []
-    failures = mission_failures(sb, run, figs)
+    flight = flight_figures(sb, family.outputs, run.y, run.cmd, run.pose) if run.y else None
+    failures = mission_failures(sb, run, figs, flight)
     return MissionResult(ir.name, ir.dtype, where, selftest, run.steps, run.bit_exact,
-                         run.first_mismatch, family.description, tuple(run.switches),
+                         run.first_mismatch, run.plant, tuple(run.switches),
                          tuple(figs), texts, tuple(run.taken.count(k) for k in range(ir.nt)),
                          tuple((bool(a), bool(b)) for a, b in run.seen), tuple(failures),
                          tuple(per_mode), rate_limit=run.rate,
-                         environment=_environment_labels(sb))
+                         environment=_environment_labels(sb), flight=flight,
+                         planned_steps=round(sup.mission.duration / ir.sample_time),
+                         notes=flight.notes if flight is not None else ())
 
 
 def _environment_labels(sb: SupervisorBuild) -> dict[str, Any] | None:

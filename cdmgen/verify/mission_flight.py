@@ -16,15 +16,9 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
-from .mission_env import mission_side
-from .mission_plant import (
-    SPEED,
-    failure_windows,
-    plant_family,
-    speed_reference,
-    step_inputs,
-)
+from .mission_plant import failure_windows, plant_family, references, step_inputs
 from .mission_state import _float_bits, ref_snapshot
+from .mission_vehicle import flight_plant
 
 Snapshot = tuple[tuple[int, ...], Any]
 
@@ -45,7 +39,8 @@ class MissionFlight:
     """The mission as flown, step by step.
 
     Per step: the inputs, the reference's state before it, the mode after it, the plant's
-    outputs ``y`` and the commands that drove it.
+    outputs ``y``, the commands that drove it and, on the 6-DOF plant, its ``pose``
+    (north, east, down [ft], phi, theta, psi [rad]); ``plant`` says which plant flew.
 
     ``mismatch`` is where the supervisor under test first differed from the reference ("":
     never, or no supervisor under test); ``steps`` those flown.
@@ -59,15 +54,18 @@ class MissionFlight:
     steps: int = 0
     y: list[Any] = field(default_factory=list)
     cmd: list[list[float]] = field(default_factory=list)
+    pose: list[Any] = field(default_factory=list)
+    plant: str = ""
 
 
 def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
                 board: BoardStep | None = None) -> MissionFlight:
     """The config's mission, closed loop, as ``cdmgen verify`` flies it.
 
-    The plant (:mod:`cdmgen.verify.mission_plant`) is driven by ``board``'s commands when
-    one is given (its commands and state compared with the reference's, bit for bit, at
-    every step), else by the reference's.
+    The plant (:func:`cdmgen.verify.mission_vehicle.flight_plant`: the linear family or the
+    6-DOF R-50, with the config's servos, sensors and gusts) is driven by ``board``'s
+    commands when one is given (its commands and state compared with the reference's, bit
+    for bit, at every step), else by the reference's.
     """
     ir = sb.ir
     sup = sb.config.supervisor
@@ -77,31 +75,25 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     t = ir.sample_time
     n = round(m.duration / t) if max_steps is None else min(max_steps, round(m.duration / t))
     tt: Any = np.arange(n) * t
-    uref = speed_reference(m, tt)
-    i_ref = ir.ref_names.index(f"{SPEED}_ref")
+    refs_in = references(m, ir.ref_names, tt, sb.config.source.name)
     windows = [(ir.meas_names.index(sig), k0, k1) for sig, k0, k1 in failure_windows(m, t)]
     y_idx = [fam.outputs.index(s) for s in ir.meas_names]
     u_idx = [fam.inputs.index(c) for c in ir.cmd_names]
-    i_speed = fam.states.index(SPEED)
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
     names = [mm.name for mm in ir.modes]
     ref = SupervisorReference(ir)
     st = ref.init()
-    x = np.zeros(len(fam.states))
-    u = np.zeros(len(fam.inputs))
+    plant = flight_plant(sb, fam, y_idx)
+    u = np.zeros((len(fam.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * sb.ir.nu
-    out = MissionFlight()
-    side = mission_side(sb, fam, y_idx)
+    out = MissionFlight(plant=plant.description)
     for k in range(n):
-        if side is None:
-            y = fam.c @ x
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f)
-        else:   # servos, sensors and gusts on the plant side (verify.actuators ...)
-            y = side.outputs()
-            refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f,
-                                     side.measure(y))
-            x = side.plant_state
+        yy = plant.output()
+        y = yy[:, 0]
+        sensed = plant.measure(yy[y_idx])
+        refs, meas = step_inputs(k, y, y_idx, windows, refs_in, ir.nr, f,
+                                 None if sensed is None else sensed[:, 0])
         out.states.append(copy_state(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
         before = st.mode
@@ -122,19 +114,17 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
         out.modes.append(st.mode)
         out.y.append(y)
         out.cmd.append([float(c) for c in cmd])
+        pose = plant.pose()
+        if pose is not None:
+            out.pose.append(pose[:, 0])
         out.steps = k + 1
-        if not np.all(np.isfinite(x)):
+        if not plant.finite():
             break
         applied = [float(c) for c in cmd]
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
-        u[u_idx] = applied
-        if side is None:
-            phi, gam = fam.step_matrices(float(x[i_speed]))
-            x = phi @ x + gam @ u
-        else:
-            side.update(u, float(x[i_speed]))
-            x = side.plant_state
+        u[u_idx, 0] = applied
+        plant.advance(u)
     return out
 
 

@@ -35,10 +35,11 @@ from ..build_supervisor import SupervisorBuild
 from ..codegen.discretize import zoh_plant
 from ..codegen.supervisor_lower import condition_trim
 from ..config.supervisor import MissionSpec
-from ..errors import CheckFailed
+from ..errors import CheckFailed, ConfigError
 
 Array = NDArray[np.float64]
 SPEED = "u"  # the mission's speed signal (plant state and output; reference u_ref)
+YAW_RATE = "r"  # the yaw-rate signal a turn is flown through (reference r_ref)
 SPEED_GRID = 0.05  # [unit of u] resolution of the speed that schedules the plant
 
 
@@ -52,16 +53,81 @@ class Phase:
 
 
 def phases(m: MissionSpec) -> tuple[Phase, ...]:
-    """Hover, accelerate, cruise, decelerate, hover again."""
+    """The mission's phases with their times.
+
+    The short form's: hover, accelerate, cruise, decelerate, hover again.
+    """
     return tuple(Phase(n, a, b) for n, (a, b) in m.phase_times().items())
 
 
+def _in_phase(t: Array, start: float, end: float, last: bool) -> Any:
+    return (t >= start) & ((t <= end) if last else (t < end))
+
+
 def speed_reference(m: MissionSpec, t: Array) -> Array:
-    """The speed reference of the mission at times ``t`` [s]: ramps up and down."""
-    p = m.phase_times()
-    up = np.clip((t - p["accelerate"][0]) / m.ramp, 0.0, 1.0)
-    down = np.clip((t - p["decelerate"][0]) / m.ramp, 0.0, 1.0)
-    out: Array = m.speed * (up - down)
+    """The speed reference of the mission at times ``t`` [s].
+
+    In a phase with a ``speed`` it ramps from its value at the start of the phase ``a`` to
+    the phase's ``b`` over ``ramp`` s, as ``a (1 - w) + b w`` with
+    ``w = clip((t - start) / ramp, 0, 1)``; elsewhere it holds (0 before the first ramp).
+    """
+    out: Array = np.zeros_like(np.asarray(t, dtype=float))
+    times = m.phase_times()
+    value = 0.0
+    for i, p in enumerate(m.phases):
+        start, end = times[p.name]
+        sel = _in_phase(t, start, end, i == len(m.phases) - 1)
+        if p.speed is None:
+            out[sel] = value
+            continue
+        w = np.clip((t[sel] - start) / p.ramp, 0.0, 1.0)
+        out[sel] = value * (1.0 - w) + p.speed * w
+        value = p.speed
+    return out
+
+
+def yaw_rate_reference(m: MissionSpec, t: Array) -> Array:
+    """The yaw-rate reference of the mission at times ``t`` [rad/s].
+
+    In a phase with a ``turn`` of ``psi`` deg over ``D`` s: a trapezoid of height
+    ``radians(psi) / (D - ramp)`` that rises over the first ``ramp`` s and falls over the
+    last, so that its integral over the phase is the turn; 0 elsewhere.
+    """
+    out: Array = np.zeros_like(np.asarray(t, dtype=float))
+    times = m.phase_times()
+    for i, p in enumerate(m.phases):
+        if p.turn is None:
+            continue
+        start, end = times[p.name]
+        sel = _in_phase(t, start, end, i == len(m.phases) - 1)
+        s = t[sel] - start
+        peak = np.radians(p.turn) / (p.duration - p.ramp)
+        out[sel] = peak * np.clip(np.minimum(s, p.duration - s) / p.ramp, 0.0, 1.0)
+    return out
+
+
+def references(m: MissionSpec, ref_names: tuple[str, ...], t: Array, source: str
+               ) -> list[tuple[int, Array]]:
+    """The mission's scheduled references: per reference its index and values at ``t``.
+
+    The speed reference ``u_ref`` always; the yaw-rate reference ``r_ref`` when a phase
+    turns. The supervisor's other references are 0.
+
+    Raises
+    ------
+    ConfigError
+        The supervisor has no reference the mission flies.
+    """
+    if f"{SPEED}_ref" not in ref_names:
+        raise ConfigError(f"the mission flies the speed {SPEED} (reference {SPEED}_ref): no mode "
+                          "measures and tracks it", key="supervisor.mission", source=source)
+    out = [(ref_names.index(f"{SPEED}_ref"), speed_reference(m, t))]
+    if m.turns:
+        if f"{YAW_RATE}_ref" not in ref_names:
+            first = next(p for p in m.phases if p.turn is not None)
+            raise ConfigError(f"a turn is flown through the yaw-rate reference {YAW_RATE}_ref: "
+                              "no mode tracks it", key=f"{first.key}.turn", source=source)
+        out.append((ref_names.index(f"{YAW_RATE}_ref"), yaw_rate_reference(m, t)))
     return out
 
 
@@ -75,8 +141,8 @@ def failure_windows(m: MissionSpec, sample_time: float) -> list[tuple[str, int, 
 
 
 def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int, int]],
-                i_ref: int, uref: Array, nr: int, real: Any, sensed: Array | None = None
-                ) -> tuple[list[Any], list[Any]]:
+                refs_in: list[tuple[int, Array]], nr: int, real: Any,
+                sensed: Array | None = None) -> tuple[list[Any], list[Any]]:
     """The supervisor's references and measurements at mission step ``k``.
 
     Parameters
@@ -89,10 +155,8 @@ def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int
         Per measurement of the supervisor, its index in ``y``.
     windows : list of (int, int, int)
         Per sensor failure: the measurement's index and the steps ``[k0, k1)`` it reads NaN.
-    i_ref : int
-        Index of the speed reference among the references (the others are 0).
-    uref : ndarray
-        The speed reference per step [unit of ``u``].
+    refs_in : list of (int, ndarray)
+        The scheduled references (:func:`references`): index and value per step.
     nr : int
         Number of references.
     real : type
@@ -111,7 +175,8 @@ def step_inputs(k: int, y: Array, y_idx: list[int], windows: list[tuple[int, int
         if k0 <= k < k1:
             meas[i] = real(np.nan)
     refs = [real(0.0)] * nr
-    refs[i_ref] = real(uref[k])
+    for i, v in refs_in:
+        refs[i] = real(v[k])
     return refs, meas
 
 

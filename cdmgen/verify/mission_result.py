@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from .mission_checks import FlightFigures
 from .mission_rate import RateFigures
 
 
@@ -93,6 +94,8 @@ class MissionResult:
     notes: tuple[str, ...] = ()
     rate_limit: RateFigures | None = None
     environment: dict[str, Any] | None = None
+    flight: FlightFigures | None = None
+    planned_steps: int = 0
 
     @property
     def passed(self) -> bool:
@@ -113,12 +116,16 @@ class MissionResult:
     def to_json(self) -> dict[str, Any]:
         """``cdmgen verify --json`` of a supervisor: ``passed``, ``selftest``, ``mission``.
 
-        ``mission`` holds what the mission flight measures today: ``plant``, ``steps``,
-        ``bit_exact``, ``transitions`` (taken, with step, time, modes, guard and jump),
-        ``heading_change_deg`` (null: the linear mission plant has no heading), ``max_abs``
-        ({phi, theta} [rad] over the phases), ``phases``, ``failures``, and ``actuators``,
-        ``sensors``, ``turbulence`` with ``environment_in`` (the loops that fly them: the
-        mission flight and the mode scenarios).
+        ``mission`` holds what the mission flight measures: ``plant`` (what flew: the
+        nonlinear 6-DOF R-50 or the conditions' linear plants), ``steps`` (flown, of
+        ``planned_steps``), ``bit_exact``, ``transitions`` (taken, with step, time, modes,
+        guard and jump), ``heading_change_deg`` (the largest heading change from the start
+        [deg]; null on the linear plant, which has no heading), ``max_abs`` ({phi, theta}
+        [rad] over the flight), ``envelope`` (the bounds and what the flight reached: the
+        bounded outputs, the longest time at a limit per command, the turns, the ground
+        track's extent), ``phases``, ``failures``, and ``actuators``, ``sensors``,
+        ``turbulence`` with ``environment_in`` (the loops that fly them: the mission
+        flight and the mode scenarios).
         """
         env = self.environment or {}
 
@@ -140,7 +147,10 @@ class MissionResult:
                 "transitions": [{"step": w.step, "time": w.time, "from": w.src, "to": w.dst,
                                  "guard": w.guard, "jump": w.jump} for w in self.switches],
                 "transition_counts": dict(zip(self.transitions, self.taken, strict=False)),
-                "heading_change_deg": None,
+                "planned_steps": self.planned_steps,
+                "heading_change_deg": (None if self.flight is None
+                                       else self.flight.heading_change_deg),
+                "envelope": None if self.flight is None else self.flight.to_json(),
                 "max_abs": {"phi": max(phi) if phi else None,
                             "theta": max(theta) if theta else None},
                 "phases": [{"name": p.name, "start": p.start, "end": p.end,
@@ -191,12 +201,27 @@ def format_mission(r: MissionResult) -> str:
         lines.append(f"  phase {p.name:<12} {p.start:6.1f}-{p.end:6.1f} s: |u - u_ref| max "
                      f"{p.speed_error_max:.3g}, end {p.speed_error_end:.3g}; {att}; peak |cmd| "
                      f"{p.peak_command:.3g}; modes {share}")
+    if r.flight is not None:
+        fl = r.flight
+        if fl.heading_change_deg is not None:
+            turns = "; ".join(f"{t.phase} {t.flown_deg:.1f} deg (commanded {t.commanded_deg:g})"
+                              for t in fl.turns)
+            lines.append(f"  heading: largest change {fl.heading_change_deg:.1f} deg"
+                         + (f"; turns: {turns}" if turns else ""))
+        if fl.track is not None:
+            lines.append(f"  ground track: {fl.track['north_ft']:.0f} ft north-south, "
+                         f"{fl.track['east_ft']:.0f} ft east-west from the start")
+        env = [f"|{s}| max {fl.max_abs[s]:.3g} (bound {b:.3g})" for s, b in fl.bounds]
+        longest = max(fl.pinned_s.items(), key=lambda kv: kv[1], default=("", 0.0))
+        env.append(f"longest at a limit {longest[1]:.3g} s"
+                   + (f" ({longest[0]})" if longest[1] else "") + f" (bound {fl.pinned:g} s)")
+        lines.append("  envelope: " + "; ".join(env))
     for ms in r.mode_scenarios:
         lines.append(f"  mode {ms.mode:<10} {ms.name:<26} {ms.steps:>6} steps  bit-exact "
                      f"{'yes' if ms.bit_exact else 'NO: ' + ms.first_mismatch}")
     for note in r.notes:
         lines.append(f"  note: {note}")
-    for fl in r.failures:
-        lines.append(f"  fails: {fl}")
+    for why in r.failures:
+        lines.append(f"  fails: {why}")
     lines.append(f"  result: {'PASS' if r.passed else 'FAIL'}")
     return "\n".join(lines)
