@@ -4,10 +4,11 @@ The supervisor module is cross-built with ``c_runtime/pil_main.c`` compiled with
 ``-DCDMGEN_PIL_SUPERVISOR=1``: each reply carries the step's commands, the mode and the
 whole ``name_state_t`` (every mode's controller, the command in force, the dwell counters,
 the mode, the status) as the board laid it out. The host flies the config's mission
-(:func:`cdmgen.verify.mission_flight.fly_mission`: the conditions' plants interpolated in speed,
-the sensor failures) with the board's commands driving the plant and the supervisor
-reference in lockstep; every step's commands and state, mode included, must equal the
-reference's bit for bit. The hello's state size must equal the layout the host decodes
+(:func:`cdmgen.verify.mission_flight.fly_mission`: the config's mission plant, the conditions'
+plants interpolated in speed or the nonlinear 6-DOF R-50, with its servos, sensors, gusts and
+sensor failures, in float64 on the host) with the board's commands driving the plant and the
+supervisor reference in lockstep; every step's commands and state, mode included, must equal
+the reference's bit for bit. The hello's state size must equal the layout the host decodes
 (:class:`cdmgen.wcet.sup_target.SupLayout`).
 """
 
@@ -175,7 +176,8 @@ def run_supervisor_pil(sb: SupervisorBuild, board_name: str = "mps2-an386",
         status = link.close(ctl.quit_frame())
         names = [m.name for m in ir.modes]
         notes = [f"mission: {fl.steps} steps on the board, modes visited "
-                 f"{', '.join(sorted({names[m] for m in fl.modes}, key=names.index))}"]
+                 f"{', '.join(sorted({names[m] for m in fl.modes}, key=names.index))}",
+                 f"plant (on the host): {fl.plant}"]
         notes += [f"switch at step {k} (t = {k * ir.sample_time:.2f} s): {a} -> {d}"
                   for k, a, d in fl.switches]
         if status != 0 and status is not None and status >= 0x80:

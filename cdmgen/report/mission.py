@@ -1,10 +1,12 @@
 """``cdmgen report`` of a supervisor config: the mission, metrics per mode and phase, robustness.
 
 The mission is flown as ``cdmgen verify`` flies it
-(:func:`cdmgen.verify.mission_flight.fly_mission`:
-the conditions' plants interpolated in speed, the sensor failures), here by the supervisor
-reference (verify proves the C equal to it bit for bit). The figure shows the speed and its
-reference, the attitude (theta, phi) and the four commands, with the mode timeline shaded.
+(:func:`cdmgen.verify.mission_flight.fly_mission`: the config's mission plant, the
+conditions' linear plants interpolated in speed or the nonlinear 6-DOF R-50, with its servos,
+sensors, gusts and sensor failures), here by the supervisor reference (verify proves the C
+equal to it bit for bit). The figure shows the speed and its reference, the attitude (theta,
+phi) and the four commands, with the mode timeline shaded; on the 6-DOF plant a second one
+(:func:`track_figure`) the ground track and the heading against the commanded one.
 Metrics per phase are verify's (:func:`cdmgen.verify.mission._phase_figures`); per mode: the
 time in the mode, the largest speed error, attitude and command while in it. Robustness per
 mode is the single-controller report's study (:func:`cdmgen.report.study.robust`: the corner
@@ -26,7 +28,13 @@ from ..build_supervisor import SupervisorBuild
 from ..codegen.writer import write_tree
 from ..verify.mission import _phase_figures, _Run
 from ..verify.mission_flight import MissionFlight, fly_mission
-from ..verify.mission_plant import SPEED, PlantFamily, plant_family, speed_reference
+from ..verify.mission_plant import (
+    SPEED,
+    PlantFamily,
+    plant_family,
+    speed_reference,
+    yaw_rate_reference,
+)
 from ..verify.mission_result import PhaseFigures
 from . import MARKER_TEXT
 from .figures import save
@@ -37,6 +45,8 @@ from .variants import Variant
 
 COLOURS = ("#dbe9f6", "#fde2c8", "#d8f0d2", "#f3d5e6", "#e6e0f5", "#f5f2c8")
 FIGURE = "mission.png"
+#: the ground track and the heading (a mission plant with a position: the 6-DOF R-50)
+TRACK = "track.png"
 
 
 @dataclass
@@ -150,6 +160,48 @@ def mission_figure(sb: SupervisorBuild, fl: MissionFlight, fam: PlantFamily) -> 
     return fig
 
 
+def track_figure(sb: SupervisorBuild, fl: MissionFlight) -> Figure:
+    """The ground track (north against east [ft]) and the heading against time [deg].
+
+    The heading is the 6-DOF state's ZYX yaw, unwrapped, from its start; dashed, the heading
+    the mission commands (the integral of its yaw-rate reference, :func:`yaw_rate_reference`).
+    Only for a flight with a pose (``fl.pose``: the nonlinear plant).
+    """
+    sup = sb.config.supervisor
+    assert sup is not None
+    pose = np.array(fl.pose)
+    t: Any = np.arange(len(pose)) * sb.ir.sample_time
+    fig = Figure(figsize=(11, 4.8))
+    ax_track, ax_head = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.4]})
+    north, east = pose[:, 0] - pose[0, 0], pose[:, 1] - pose[0, 1]
+    names = [m.name for m in sb.ir.modes]
+    modes = np.array(fl.modes)
+    for i, name in enumerate(names):
+        sel = modes == i
+        if np.any(sel):
+            ax_track.scatter(east[sel], north[sel], s=1.5, color=COLOURS[i % len(COLOURS)],
+                             label=f"mode {name}", zorder=1)
+    ax_track.plot(east, north, "k-", lw=0.8, label="ground track", zorder=2)
+    ax_track.plot(east[:1], north[:1], "go", ms=5, label="start")
+    ax_track.plot(east[-1:], north[-1:], "rs", ms=5, label="end")
+    ax_track.set_xlabel("east [ft]")
+    ax_track.set_ylabel("north [ft]")
+    ax_track.set_title(f"{sb.ir.name}: ground track")
+    ax_track.set_aspect("equal", adjustable="datalim")
+    psi = np.degrees(np.unwrap(pose[:, 5]))
+    commanded = np.degrees(np.cumsum(yaw_rate_reference(sup.mission, t)) * sb.ir.sample_time)
+    ax_head.plot(t, commanded, "k--", lw=1, label="commanded (integral of r_ref)")
+    ax_head.plot(t, psi - psi[0], lw=1.2, label="psi - psi(0)")
+    ax_head.set_xlabel("time [s]")
+    ax_head.set_ylabel("heading change [deg]")
+    ax_head.set_title(f"{sb.ir.name}: heading")
+    for axis in (ax_track, ax_head):
+        axis.grid(True, alpha=0.3)
+        axis.legend(loc="best", fontsize=7, markerscale=3)
+    fig.tight_layout()
+    return fig
+
+
 def mode_robustness(sb: SupervisorBuild, monte_carlo: int | None = None
                     ) -> dict[str, Robust | None]:
     """Each mode's controller's robustness study, the single-controller report's.
@@ -231,6 +283,10 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     png, data = save(mission_figure(sb, fl, fam))
     rep.files[FIGURE] = png
     rep.plotted[FIGURE] = data
+    if fl.pose:
+        png, data = save(track_figure(sb, fl))
+        rep.files[TRACK] = png
+        rep.plotted[TRACK] = data
     names = [m.name for m in sb.ir.modes]
     t = sb.ir.sample_time
     sw = "; ".join(f"{k * t:.2f} s {a} -> {d}" for k, a, d in fl.switches) or "none"
@@ -252,11 +308,13 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     rob_t = Table(("mode", "corners stable", "worst corner damping", "Monte Carlo stable",
                    "worst MC damping"), _robust_rows(rob))
     sections = [
-        Section("Mission", (f"{fam.description}. Flown by the supervisor reference (cdmgen "
+        Section("Mission", (f"plant: {fl.plant}. Flown by the supervisor reference (cdmgen "
                             "verify proves the C equal to it bit for bit). Switches: " + sw
                             + ".",),
                 figures=((FIGURE, "speed, attitude and the commands; the active mode "
-                                  "shaded"),)),
+                                  "shaded"),)
+                + (((TRACK, "the ground track (north against east, the mode coloured) and "
+                            "the heading against the commanded one"),) if fl.pose else ())),
         Section("Metrics per phase", tables=(phase_t,)),
         Section("Metrics per mode", ("While the mode was active in the mission.",),
                 tables=(mode_t,)),
@@ -273,5 +331,5 @@ def make_mission_report(sb: SupervisorBuild, monte_carlo: int | None = None,
     return rep
 
 
-__all__ = ["MissionReport", "c_bit_exact", "c_in_the_loop", "make_mission_report",
-           "mission_figure", "mode_robustness"]
+__all__ = ["TRACK", "MissionReport", "c_bit_exact", "c_in_the_loop", "make_mission_report",
+           "mission_figure", "mode_robustness", "track_figure"]

@@ -1,0 +1,254 @@
+"""The mission on the nonlinear 6-DOF R-50 (issue 18 item 6): phases, the turn, the envelope.
+
+The bundled examples/r50_mission.yaml (its build is the session's ``mission_build``) flies a
+short mission of its own here: hover, accelerate, a 90 deg turn, with its servos, sensors and
+gusts and a theta failure, the generated C in the loop against the reference flight, bit for
+bit. The whole mission (15,500 steps) is ``cdmgen verify examples/r50_mission.yaml``'s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cdmgen.build_supervisor import SupervisorBuild
+from cdmgen.config.core import load_config, loads_config
+from cdmgen.config.supervisor import PHASES, MissionSpec, PhaseSpec
+from cdmgen.errors import ConfigError
+from cdmgen.verify.compile import load
+from cdmgen.verify.mission import fly, mission_failures
+from cdmgen.verify.mission_checks import envelope_failures, flight_figures
+from cdmgen.verify.mission_flight import fly_mission
+from cdmgen.verify.mission_plant import (
+    phases,
+    plant_family,
+    speed_reference,
+    yaw_rate_reference,
+)
+
+from .conftest import CASES, EXAMPLES, run_cli
+
+pytestmark = pytest.mark.xdist_group("mission_nonlinear")
+
+MISSION = (EXAMPLES / "r50_mission.yaml").read_text()
+LON = (CASES / "supervisor_lon.yaml").read_text()
+#: the short mission the suite flies: 23 s, a 90 deg turn right, theta lost for 1 s
+SHORT = """    phases:
+      - {name: hover, duration: 1}
+      - {name: accelerate, duration: 8, speed: 15}
+      - {name: turn, duration: 12, turn: 90, ramp: 3}
+      - {name: cruise, duration: 2}
+    failures:
+      - {signal: theta, phase: accelerate, at: 2, length: 1}
+"""
+
+
+def _mission_text(text: str, mission: str) -> str:
+    """The example with its ``phases:`` and ``failures:`` replaced by ``mission``."""
+    a = text.index("    phases:\n")
+    b = text.index("    # What the flight must stay within")
+    return text[:a] + mission + text[b:]
+
+
+def _with(sb: SupervisorBuild, text: str) -> SupervisorBuild:
+    """``sb`` with the config of ``text`` (the mission differs; the modes' designs do not)."""
+    return dataclasses.replace(sb, config=loads_config(text, "mission.yaml"))
+
+
+@pytest.fixture(scope="module")
+def short(mission_build: SupervisorBuild) -> SupervisorBuild:
+    return _with(mission_build, _mission_text(MISSION, SHORT))
+
+
+@pytest.fixture(scope="module")
+def flown(short: SupervisorBuild, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The short mission with the generated C in the loop (verify's flight)."""
+    tmp = tmp_path_factory.mktemp("mission6dof")
+    src = tmp / "src"
+    src.mkdir()
+    for name, text in short.files.items():
+        (src / name).write_text(text)
+    return fly(short, load(src, short.ir.name, tmp / "obj"), plant_family(short))
+
+
+# ---------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize(("old", "new", "key", "why"), [
+    ("      - {name: cruise_turned, duration: 10}",
+     "      - {name: turn, duration: 10}", "supervisor.mission.phases[4].name", "named twice"),
+    ("{name: turn, duration: 30, turn: 120, ramp: 5}",
+     "{name: turn, duration: 30, turn: 120, ramp: 16}", "supervisor.mission.phases[3].ramp",
+     "at most 15 s"),
+    ("{name: turn, duration: 30, turn: 120, ramp: 5}",
+     "{name: turn, duration: 30, turn: 0, ramp: 5}", "supervisor.mission.phases[3].turn",
+     "not 0"),
+    ("    plant: nonlinear\n", "    plant: nonlinear\n    speed: 15\n",
+     "supervisor.mission.speed", "not both"),
+    ("    plant: nonlinear\n", "    plant: sixdof\n", "supervisor.mission.plant",
+     "choose from linear, nonlinear"),
+    ("      pinned: 0.5\n", "      pinned: -1\n", "supervisor.mission.envelope.pinned", ""),
+    ("      max_abs: {phi: 0.5236, theta: 0.5236}",
+     "      max_abs: [phi, theta]", "supervisor.mission.envelope.max_abs", "must map"),
+    ("      - {signal: theta, phase: cruise, at: 5, length: 3}",
+     "      - {signal: theta, phase: decelerate_now, at: 5, length: 3}",
+     "supervisor.mission.failures[1].phase", ""),
+])
+def test_mission_config_errors_name_file_line_key(old: str, new: str, key: str, why: str,
+                                                  tmp_path: Path) -> None:
+    """Bad input in the phases and the envelope: one line naming file:line:key, exit 2."""
+    assert old in MISSION
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(MISSION.replace(old, new, 1))
+    with pytest.raises(ConfigError) as e:
+        load_config(cfg)
+    msg = str(e.value)
+    assert key in msg and why in msg, msg
+    assert msg.startswith(f"{cfg}:"), msg
+    res = run_cli("design", cfg)
+    assert res.code == 2 and key in res.err and "Traceback" not in res.err, res.err
+
+
+def test_the_short_form_is_unchanged() -> None:
+    """The old mission form (speed, hover, ramp, cruise) flies the same five phases and the
+    same speed reference as before the phases existed (the formula of then, recomputed)."""
+    m = load_config(CASES / "supervisor_lon.yaml").supervisor.mission  # type: ignore[union-attr]
+    assert not m.phase_list and m.plant == "linear" and not m.turns
+    assert tuple(p.name for p in m.phases) == PHASES
+    h, r, c = m.hover, m.ramp, m.cruise
+    edges = [0.0, h, h + r, h + r + c, h + 2 * r + c, 2 * h + 2 * r + c]
+    assert [m.phase_times()[p] for p in PHASES] == list(itertools.pairwise(edges))
+    assert m.duration == 2 * h + 2 * r + c
+    t = np.arange(round(m.duration / 0.01)) * 0.01
+    old = m.speed * (np.clip((t - h) / r, 0.0, 1.0) - np.clip((t - h - r - c) / r, 0.0, 1.0))
+    assert np.array_equal(speed_reference(m, t), old)
+    assert not np.any(yaw_rate_reference(m, t))
+
+
+def test_the_turn_reference_integrates_to_the_turn() -> None:
+    """A turn's yaw-rate reference is a trapezoid whose integral over its phase is the turn;
+    a speed phase ramps from the speed before it."""
+    m = MissionSpec(phase_list=(PhaseSpec("a", 10.0, speed=15.0, ramp=5.0),
+                                PhaseSpec("b", 30.0, turn=90.0, ramp=5.0),
+                                PhaseSpec("c", 20.0, turn=-45.0, ramp=10.0),
+                                PhaseSpec("d", 10.0, speed=5.0, ramp=10.0)))
+    dt = 0.001
+    t = np.arange(round(m.duration / dt)) * dt
+    r = yaw_rate_reference(m, t)
+    sel_b = (t >= 10) & (t < 40)
+    sel_c = (t >= 40) & (t < 60)
+    assert math.isclose(np.sum(r[sel_b]) * dt, math.radians(90), rel_tol=1e-3)
+    assert math.isclose(np.sum(r[sel_c]) * dt, math.radians(-45), rel_tol=1e-3)
+    assert math.isclose(float(np.max(r)), math.radians(90) / 25, rel_tol=1e-9)
+    assert not np.any(r[t < 10]) and not np.any(r[t >= 60])
+    u = speed_reference(m, t)
+    assert u[0] == 0.0
+    assert math.isclose(u[round(2.5 / dt)], 7.5) and u[round(30 / dt)] == 15.0
+    assert math.isclose(u[round(65 / dt)], 10.0) and u[-1] < 15.0
+
+
+# ---------------------------------------------------------------- the flight
+
+
+def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, flown: Any
+                                                      ) -> None:
+    """The short mission on the 6-DOF R-50 in gusts: the C and the reference bit for bit at
+    every step, the plant named, the heading turned by 90 deg within 10, the theta failure
+    flown in its q-loop mode, the attitude within 30 deg; the reference flight (wcet's,
+    PIL's, the report's) flies the same plant to the same bits."""
+    assert flown.bit_exact, flown.first_mismatch
+    assert flown.steps == 2300 and not flown.failures, flown.failures
+    assert flown.nonlinear and flown.plant.startswith("nonlinear 6-DOF R-50 (rigid-body "
+                                                      "nonlinear, linear aerodynamics")
+    assert "Dryden gusts" in flown.plant and "servos on 4 command(s)" in flown.plant
+    fig = flight_figures(short, plant_family(short).outputs, flown.y, flown.cmd, flown.pose)
+    assert [t.phase for t in fig.turns] == ["turn"]
+    assert abs(fig.turns[0].flown_deg - 90.0) <= 10.0, fig.turns
+    assert fig.heading_change_deg is not None and fig.heading_change_deg >= 80
+    assert envelope_failures(fig) == [] and 0 < fig.max_abs["theta"] < 0.5236
+    assert fig.track is not None and fig.track["north_ft"] > 10 and fig.track["east_ft"] > 10
+    names = [m.name for m in short.ir.modes]
+    assert "hover_q" in {names[k] for k in flown.modes}
+    ref = fly_mission(short)
+    assert ref.mismatch == "" and ref.steps == flown.steps and ref.plant == flown.plant
+    for a, b in ((ref.y, flown.y), (ref.pose, flown.pose), (ref.cmd, flown.cmd)):
+        assert np.array_equal(np.array(a).view(np.uint64), np.array(b).view(np.uint64))
+
+
+def test_a_calm_mission_differs_from_the_gusty_one(short: SupervisorBuild, flown: Any) -> None:
+    """The gusts and the noise reach the plant (the same flight without them is another)."""
+    calm = _with(short, re.sub(r"\n  turbulence: .*\n", "\n", _mission_text(MISSION, SHORT)))
+    fl = fly_mission(calm, max_steps=300)
+    assert "calm air" in fl.plant
+    assert not np.array_equal(np.array(fl.pose), np.array(flown.pose[:300]))
+
+
+def test_the_envelope_fails_loudly(short: SupervisorBuild, flown: Any) -> None:
+    """A flight beyond a bound fails: an attitude bound below what the flight reached, a
+    heading error tighter than the turn flew, a command at its limit longer than stated
+    (and not when shorter)."""
+    text = _mission_text(MISSION, SHORT)
+    tight = _with(short, text.replace("max_abs: {phi: 0.5236, theta: 0.5236}",
+                                      "max_abs: {theta: 0.02}").replace(
+        "heading_error: 10", "heading_error: 0.001"))
+    fails = mission_failures(tight, flown, [])
+    assert any("left its envelope: |theta| reached" in f and "bound 0.02" in f
+               for f in fails), fails
+    assert any("the turn of phase turn changed the heading by" in f for f in fails), fails
+    assert not any("|phi|" in f for f in fails)
+    fam = plant_family(short)
+    cmd = [list(c) for c in flown.cmd]
+    for k in range(100, 160):   # d_lon held at its upper limit for 0.6 s
+        cmd[k][0] = 1.0
+    fig = flight_figures(short, fam.outputs, flown.y, cmd, flown.pose)
+    assert fig.pinned_s["d_lon"] == pytest.approx(0.6)
+    assert any("command d_lon sat at a limit for 0.6 s" in f for f in envelope_failures(fig))
+    for k in range(150, 160):
+        cmd[k][0] = flown.cmd[k][0]
+    fig = flight_figures(short, fam.outputs, flown.y, cmd, flown.pose)
+    assert fig.pinned_s["d_lon"] == pytest.approx(0.5) and envelope_failures(fig) == []
+
+
+def test_a_bound_on_an_output_the_plant_lacks_is_located(short: SupervisorBuild,
+                                                         flown: Any) -> None:
+    bad = _with(short, _mission_text(MISSION, SHORT).replace(
+        "max_abs: {phi: 0.5236, theta: 0.5236}", "max_abs: {psi: 1.0}"))
+    with pytest.raises(ConfigError) as e:
+        mission_failures(bad, flown, [])
+    assert "supervisor.mission.envelope.max_abs.psi" in str(e.value)
+    assert "not an output of the mission plant" in str(e.value)
+
+
+def test_the_phases_of_the_example(mission_build: SupervisorBuild) -> None:
+    """examples/r50_mission.yaml: the 6-DOF plant, at least 10,000 steps, a 120 deg turn in
+    forward flight and back, both theta failures inside their phases."""
+    m = mission_build.config.supervisor.mission  # type: ignore[union-attr]
+    assert m.plant == "nonlinear" and round(m.duration / mission_build.ir.sample_time) >= 10000
+    turns = [p.turn for p in m.phases if p.turn is not None]
+    assert turns == [120.0, -120.0]
+    assert m.envelope.stated and m.envelope.pinned == 0.5
+    times = {p.name: (p.start, p.end) for p in phases(m)}
+    assert times["turn"][0] > 20 and times["hover_again"][1] == m.duration
+
+
+def test_a_linear_mission_with_a_turn_needs_a_yaw_rate_reference(tmp_path: Path) -> None:
+    """supervisor_lon.yaml has no r_ref: a turn in its mission is refused, located."""
+    from cdmgen.build_supervisor import build_supervisor
+
+    text = LON[:LON.index("  mission:\n")] + (
+        "  mission:\n    phases:\n      - {name: hover, duration: 5}\n"
+        "      - {name: go, duration: 10, speed: 15, turn: 30}\n"
+        + LON[LON.index("discretization:"):])
+    cfg = tmp_path / "turn.yaml"
+    cfg.write_text(text)
+    sb = build_supervisor(load_config(cfg))
+    with pytest.raises(ConfigError) as e:
+        fly_mission(sb, max_steps=10)
+    assert "supervisor.mission.phases[1].turn" in str(e.value) and "r_ref" in str(e.value)
