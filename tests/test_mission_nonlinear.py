@@ -22,7 +22,7 @@ from cdmgen.build_supervisor import SupervisorBuild
 from cdmgen.config.core import load_config, loads_config
 from cdmgen.config.supervisor import PHASES, MissionSpec, PhaseSpec
 from cdmgen.errors import ConfigError
-from cdmgen.verify.compile import load
+from cdmgen.verify.compile import CModule, load
 from cdmgen.verify.mission import fly, mission_failures
 from cdmgen.verify.mission_checks import envelope_failures, flight_figures
 from cdmgen.verify.mission_flight import fly_mission
@@ -68,14 +68,26 @@ def short(mission_build: SupervisorBuild) -> SupervisorBuild:
 
 
 @pytest.fixture(scope="module")
-def flown(short: SupervisorBuild, tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """The short mission with the generated C in the loop (verify's flight)."""
+def mod(short: SupervisorBuild, tmp_path_factory: pytest.TempPathFactory) -> CModule:
+    """The example's generated C, compiled."""
     tmp = tmp_path_factory.mktemp("mission6dof")
     src = tmp / "src"
     src.mkdir()
     for name, text in short.files.items():
         (src / name).write_text(text)
-    return fly(short, load(src, short.ir.name, tmp / "obj"), plant_family(short))
+    return load(src, short.ir.name, tmp / "obj")
+
+
+@pytest.fixture(scope="module")
+def flown(short: SupervisorBuild, mod: CModule) -> Any:
+    """The short mission with the generated C in the loop (verify's flight)."""
+    return fly(short, mod, plant_family(short))
+
+
+@pytest.fixture(scope="module")
+def ref_flight(short: SupervisorBuild) -> Any:
+    """The short mission flown by the reference (wcet's, PIL's and the report's flight)."""
+    return fly_mission(short)
 
 
 # ---------------------------------------------------------------- config
@@ -157,8 +169,8 @@ def test_the_turn_reference_integrates_to_the_turn() -> None:
 # ---------------------------------------------------------------- the flight
 
 
-def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, flown: Any
-                                                      ) -> None:
+def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, flown: Any,
+                                                      ref_flight: Any) -> None:
     """The short mission on the 6-DOF R-50 in gusts: the C and the reference bit for bit at
     every step, the plant named, the heading turned by 90 deg within 10, the theta failure
     flown in its q-loop mode, the attitude within 30 deg; the reference flight (wcet's,
@@ -176,7 +188,7 @@ def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, fl
     assert fig.track is not None and fig.track["north_ft"] > 10 and fig.track["east_ft"] > 10
     names = [m.name for m in short.ir.modes]
     assert "hover_q" in {names[k] for k in flown.modes}
-    ref = fly_mission(short)
+    ref = ref_flight
     assert ref.mismatch == "" and ref.steps == flown.steps and ref.plant == flown.plant
     for a, b in ((ref.y, flown.y), (ref.pose, flown.pose), (ref.cmd, flown.cmd)):
         assert np.array_equal(np.array(a).view(np.uint64), np.array(b).view(np.uint64))
@@ -238,17 +250,76 @@ def test_the_phases_of_the_example(mission_build: SupervisorBuild) -> None:
     assert times["turn"][0] > 20 and times["hover_again"][1] == m.duration
 
 
-def test_a_linear_mission_with_a_turn_needs_a_yaw_rate_reference(tmp_path: Path) -> None:
-    """supervisor_lon.yaml has no r_ref: a turn in its mission is refused, located."""
+@pytest.fixture(scope="module")
+def lon() -> SupervisorBuild:
     from cdmgen.build_supervisor import build_supervisor
 
-    text = LON[:LON.index("  mission:\n")] + (
-        "  mission:\n    phases:\n      - {name: hover, duration: 5}\n"
-        "      - {name: go, duration: 10, speed: 15, turn: 30}\n"
-        + LON[LON.index("discretization:"):])
-    cfg = tmp_path / "turn.yaml"
-    cfg.write_text(text)
-    sb = build_supervisor(load_config(cfg))
+    return build_supervisor(load_config(CASES / "supervisor_lon.yaml"))
+
+
+def _lon_mission(mission: str) -> str:
+    return LON[:LON.index("  mission:\n")] + "  mission:\n" + mission \
+        + LON[LON.index("discretization:"):]
+
+
+def test_a_linear_mission_with_a_turn_needs_a_yaw_rate_reference(lon: SupervisorBuild
+                                                                 ) -> None:
+    """supervisor_lon.yaml has no r_ref: a turn in its mission is refused, located."""
+    sb = _with(lon, _lon_mission("    phases:\n      - {name: hover, duration: 5}\n"
+                                 "      - {name: go, duration: 10, speed: 15, turn: 30}\n"))
     with pytest.raises(ConfigError) as e:
         fly_mission(sb, max_steps=10)
     assert "supervisor.mission.phases[1].turn" in str(e.value) and "r_ref" in str(e.value)
+
+
+def test_the_envelope_of_a_linear_mission_applies_when_stated(lon: SupervisorBuild) -> None:
+    """A linear mission of before (no envelope) keeps its verdict: its attitude and pinned
+    commands unchecked, said so; stated, the envelope checks it like the 6-DOF one."""
+    from cdmgen.verify.mission_checks import UNCHECKED
+
+    fl = fly_mission(lon)
+    outputs = plant_family(lon).outputs
+    fig = flight_figures(lon, outputs, fl.y, fl.cmd, fl.pose)
+    assert fig.bounds == () and UNCHECKED in fig.notes and envelope_failures(fig) == []
+    assert fig.heading_change_deg is None and fig.track is None and not fl.pose
+    mission = LON[LON.index("  mission:\n") + len("  mission:\n"):LON.index("discretization:")]
+    stated = _with(lon, _lon_mission(mission + "    envelope: {max_abs: {theta: 0.001}}\n"))
+    fig = flight_figures(stated, outputs, fl.y, fl.cmd, fl.pose)
+    assert fig.bounds == (("theta", 0.001),) and fig.max_abs["theta"] > 0.001
+    assert any("|theta| reached" in f for f in envelope_failures(fig))
+
+
+def test_the_report_draws_the_ground_track_and_the_heading(short: SupervisorBuild,
+                                                           ref_flight: Any) -> None:
+    """report's track.png: north against east from the pose, the heading flown and the
+    commanded one (the integral of r_ref, 90 deg at the end of the short mission)."""
+    from cdmgen.report.figures import save
+    from cdmgen.report.mission import track_figure
+
+    png, data = save(track_figure(short, ref_flight))
+    assert png.startswith(b"\x89PNG")
+    pose = np.array(ref_flight.pose)
+    north = data["r50_mission: ground track | north [ft]: ground track"]
+    assert np.array_equal(north, pose[:, 0] - pose[0, 0])
+    head = data["r50_mission: heading | heading change [deg]: psi - psi(0)"]
+    psi = np.degrees(np.unwrap(pose[:, 5]))
+    assert np.array_equal(head, psi - psi[0])
+    cmd = data["r50_mission: heading | heading change [deg]: commanded (integral of r_ref)"]
+    assert cmd[0] == 0.0 and abs(cmd[-1] - 90.0) < 0.1
+    assert abs(head[-1] - 90.0) <= 10.0
+
+
+def test_a_diverging_vehicle_fails_the_mission(short: SupervisorBuild, mod: CModule) -> None:
+    """The mission's 6-DOF vehicle with a pitch moment per speed of 1e150 (Mu: the designs
+    unchanged, the plant flown not theirs) overflows: the flight stops at the first step
+    whose state is not finite and the mission fails, saying so."""
+    text = _mission_text(MISSION, SHORT)
+    for old in ("subsystem: full}", "subsystem: full, trim: {u0: 15}}"):
+        assert old in text
+        text = text.replace(old, old[:-1].replace("full", "full, parameters: {Mu: 1.0e+150}")
+                            + "}")
+    bad = _with(short, text)
+    run = fly(bad, mod, plant_family(short))
+    assert run.steps < 2300 and run.failures
+    assert run.failures[-1] == f"the plant is not finite from step {run.steps - 1}: it diverged"
+    assert run.failures[-1] in mission_failures(bad, run, [])

@@ -11,8 +11,10 @@ or the reference flight) and :func:`envelope_failures` names every bound it brok
 - on a plant with a heading (the 6-DOF R-50), every turning phase's heading change within
   ``heading_error`` deg of its ``turn`` (default 10 deg, an assumption).
 
-The end of the mission (back in the initial mode, within ``end_speed_share`` of the cruise
-speed) and divergence (a plant state that is not finite) are checked by
+On the linear plant the attitude and pinned-command bounds apply only when the config states
+the envelope (:func:`applies`: a config of before flies to the same verdict). The end of the
+mission (back in the initial mode, within ``end_speed_share`` of the cruise speed) and
+divergence (a plant state that is not finite) are checked by
 :func:`cdmgen.verify.mission.mission_failures`.
 """
 
@@ -81,7 +83,8 @@ class FlightFigures:
     def to_json(self) -> dict[str, Any]:
         """The ``envelope`` object of ``cdmgen verify --json``'s ``mission``."""
         return {"max_abs_bounds": dict(self.bounds), "max_abs": dict(self.max_abs),
-                "pinned_s": dict(self.pinned_s), "pinned_bound_s": self.pinned,
+                "pinned_s": dict(self.pinned_s),
+                "pinned_bound_s": self.pinned if np.isfinite(self.pinned) else None,
                 "turns": [{"phase": t.phase, "commanded_deg": t.commanded_deg,
                            "flown_deg": t.flown_deg} for t in self.turns],
                 "heading_error_bound_deg": self.heading_error, "track": self.track,
@@ -101,6 +104,8 @@ def bounds(sb: SupervisorBuild, outputs: Sequence[str]
     assert sup is not None
     env = sup.mission.envelope
     notes: list[str] = []
+    if not applies(sb):
+        return (), (UNCHECKED,)
     if env.max_abs is None:
         got = tuple((s, DEFAULT_ATTITUDE) for s in ("phi", "theta") if s in outputs)
         if got:
@@ -118,6 +123,23 @@ def bounds(sb: SupervisorBuild, outputs: Sequence[str]
         notes.append(f"a command at a limit for at most {env.pinned:g} s: the default, an "
                      "ASSUMPTION (supervisor.mission.envelope.pinned)")
     return got, tuple(notes)
+
+
+#: the note of a linear mission without an envelope
+UNCHECKED = ("no envelope stated: the linear mission's attitude and pinned commands are not "
+             "checked, as before the envelope existed (state supervisor.mission.envelope)")
+
+
+def applies(sb: SupervisorBuild) -> bool:
+    """Whether the envelope's attitude and pinned-command bounds apply to the mission.
+
+    Always on the nonlinear plant (its defaults are assumptions, said so); on the linear
+    plant only when the config states ``supervisor.mission.envelope``, so that a config of
+    before flies to the same verdict.
+    """
+    sup = sb.config.supervisor
+    assert sup is not None
+    return sup.mission.plant == "nonlinear" or bool(sup.mission.envelope.stated)
 
 
 def _longest_run(flags: Any) -> int:
@@ -185,7 +207,8 @@ def flight_figures(sb: SupervisorBuild, outputs: Sequence[str], y: Sequence[Any]
         n0, e0 = pa[0, 0], pa[0, 1]
         track = {"north_ft": float(np.max(np.abs(pa[:, 0] - n0))),
                  "east_ft": float(np.max(np.abs(pa[:, 1] - e0)))}
-    return FlightFigures(tuple(lim), peak, pinned, env.pinned, heading, tuple(turns),
+    return FlightFigures(tuple(lim), peak, pinned,
+                         env.pinned if applies(sb) else float("inf"), heading, tuple(turns),
                          env.heading_error, track, tuple(notes))
 
 
@@ -208,4 +231,5 @@ def envelope_failures(fig: FlightFigures) -> list[str]:
     return out
 
 
-__all__ = ["POSE", "FlightFigures", "Turn", "bounds", "envelope_failures", "flight_figures"]
+__all__ = ["POSE", "UNCHECKED", "FlightFigures", "Turn", "applies", "bounds", "envelope_failures",
+           "flight_figures"]

@@ -214,7 +214,8 @@ def format_mission(r: MissionResult) -> str:
         env = [f"|{s}| max {fl.max_abs[s]:.3g} (bound {b:.3g})" for s, b in fl.bounds]
         longest = max(fl.pinned_s.items(), key=lambda kv: kv[1], default=("", 0.0))
         env.append(f"longest at a limit {longest[1]:.3g} s"
-                   + (f" ({longest[0]})" if longest[1] else "") + f" (bound {fl.pinned:g} s)")
+                   + (f" ({longest[0]})" if longest[1] else "")
+                   + (f" (bound {fl.pinned:g} s)" if np.isfinite(fl.pinned) else " (unchecked)"))
         lines.append("  envelope: " + "; ".join(env))
     for ms in r.mode_scenarios:
         lines.append(f"  mode {ms.mode:<10} {ms.name:<26} {ms.steps:>6} steps  bit-exact "
