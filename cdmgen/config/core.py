@@ -38,8 +38,10 @@ from .expr import (
     read_units,
 )
 from .keys import allowed
+from .requirements import RequirementsSpec, parse_requirements
 from .schema import Node, check_c_identifier
 from .supervisor import SupervisorSpec, parse_supervisor
+from .tune import TuneSpec, parse_tune
 from .yamlsrc import Source, load, loads
 
 Poly = tuple[float, ...]
@@ -200,6 +202,10 @@ class Config:
     supervisor : SupervisorSpec or None
         A supervisor config's modes and transitions (``conditions`` and ``supervisor``);
         then ``plant`` and ``design`` are those of the initial mode.
+    requirements : RequirementsSpec
+        The margins and damping the finished vehicle must keep (``requirements``).
+    tune : TuneSpec or None
+        The bounds ``cdmgen tune`` works within (:mod:`cdmgen.config.tune`).
     """
 
     name: str
@@ -215,6 +221,8 @@ class Config:
     source: Source = field(default_factory=lambda: Source("<config>", {}), compare=False,
                            repr=False)
     supervisor: SupervisorSpec[Config] | None = None
+    requirements: RequirementsSpec = field(default_factory=RequirementsSpec)
+    tune: TuneSpec | None = None
 
     def locate(self, err: DesignError) -> ConfigError:
         """Turn a DesignError into a ConfigError with the file and line of its key."""
@@ -260,6 +268,10 @@ def parse(src: Source) -> Config:
         if not root.has("supervisor"):
             raise root.req("conditions").error("flight conditions need a 'supervisor' "
                                                "section that binds them to modes")
+        if root.has("tune"):
+            raise root.req("tune").error("cdmgen tune takes a single-controller config (tune "
+                                         "each condition's own config, then copy its loops "
+                                         "into the conditions)")
         sup = parse_supervisor(src, root, name, parse)
         first = sup.modes[sup.mode_index(sup.initial)].config
         return replace(first, name=name, supervisor=sup, source=src)
@@ -277,7 +289,9 @@ def parse(src: Source) -> Config:
                   realize=parse_realize(root.child("realize")),
                   discretization=parse_discretization(root.child("discretization")),
                   codegen=parse_codegen(root.child("codegen")), verify=verify,
-                  target=parse_target(root.child("target")), report=report, source=src)
+                  target=parse_target(root.child("target")), report=report, source=src,
+                  requirements=parse_requirements(root.child("requirements")),
+                  tune=parse_tune(root.child("tune")))
 
 
 def parameter_names(plant: PlantSpec) -> tuple[str, ...]:
