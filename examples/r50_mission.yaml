@@ -149,7 +149,7 @@ supervisor:
   mission:
     # What cdmgen verify flies (15,500 steps of 10 ms): the nonlinear 6-DOF R-50
     # (cdmgen/plant/sixdof.py: rigid-body nonlinear, linear aerodynamics about hover) with
-    # the servos, sensors and light turbulence of verify below. Hover, accelerate to
+    # the servos, sensors and moderate turbulence of verify below. Hover, accelerate to
     # 15 ft/s, cruise, a 120 deg turn right in forward flight and a 120 deg turn back left
     # (yaw-rate reference r_ref, a trapezoid), cruise, decelerate, hover; theta reads NaN
     # for 2 s in the first hover and for 3 s in the first cruise (the q-loop modes).
@@ -170,15 +170,15 @@ supervisor:
     # What the flight must stay within (verify fails when it leaves it). ASSUMPTIONS, stated
     # for this example (no R-50 flight-envelope data in the identified model): phi and theta
     # within 30 deg (ArduPilot's default ANGLE_MAX), no command at a limit for more than
-    # 0.5 s in a row, each turn within 10 deg of its heading change, the last step within
-    # 60 % of the cruise speed of its reference (9 ft/s, about twice the light gusts' sigma_u
-    # of 4.6 ft/s below: the end is one sample of a vehicle in gusts; calm, the mission ends
-    # 0.16 ft/s off).
+    # 0.5 s in a row, each turn within 30 deg of its heading change: the d_ped loop tracks
+    # the yaw rate r_ref, not a heading (the 13-state model has none), so gusts yaw the
+    # vehicle (Nv, the weathercock derivative) and the heading drifts (by up to 25 deg over
+    # a turn in these gusts). The end within 5 % of the cruise speed (0.75 ft/s).
     envelope:
       max_abs: {phi: 0.5236, theta: 0.5236}
       pinned: 0.5
-      heading_error: 10
-      end_speed_share: 0.6
+      heading_error: 30
+      end_speed_share: 0.05
 discretization:
   # matched pole-zero, as r50_hover_full.yaml
   method: matched
@@ -202,16 +202,10 @@ verify:
   # turbulence). ASSUMPTIONS, illustrative, as r50_hover_full.yaml (no servo or sensor data
   # in the identified model): a hobby-class servo on every command (60 rad/s, damping 0.7,
   # 10 normalized units/s; ArduPilot's SITL likewise simulates servos it has no data for),
-  # GPS-class velocity noise, attitude one frame late with 0.0005 rad of noise, and light
-  # Dryden turbulence (MIL-F-8785C low altitude, W20 = 15 kt, at 50 ft: sigma_u 4.6 ft/s),
-  # seeded as r50_hover_full. NOT moderate: moderate gusts (W20 = 30 kt) take this design
-  # beyond its envelope (|theta| 1 rad and more, the vehicle lost) on every seed tried
-  # (18, 1, 2, 3 at 50 ft; 1, 2 of 18, 1, 2, 3 at 200 ft); even light gusts do on seeds 2
-  # and 4 (|theta| 0.56 and 1.15 rad; 18, 1, 3 stay within). Measured on this mission with
-  # 90 deg turns, the reference flight (cdmgen verify flies the C to the same bits).
-  # Gust rejection is the design's
-  # limit (the u loop's tau of 7 s, the q loop without attitude), not the mission's: the
-  # Monte Carlo of the mission (issue 18 item 7) measures the fraction within the envelope.
+  # GPS-class velocity noise, attitude one frame late with 0.0005 rad of noise, and moderate
+  # Dryden turbulence (MIL-F-8785C low altitude, W20 = 30 kt, at 50 ft: sigma_u 9.3 ft/s),
+  # seeded as r50_hover_full. On seeds 1 to 4 besides 18 the reference flight stays within
+  # the envelope too (|theta| at most 0.12 rad, |phi| 0.20 rad, each turn within 22 deg).
   actuators:
     d_lon: {bandwidth: 60, damping: 0.7, rate_limit: 10}
     d_col: {bandwidth: 60, damping: 0.7, rate_limit: 10}
@@ -224,7 +218,7 @@ verify:
     theta: {delay: 0.01, noise_std: 0.0005}
     phi: {delay: 0.01, noise_std: 0.0005}
     r: {noise_std: 0.005}
-  turbulence: {model: dryden, intensity: light, seed: 18}
+  turbulence: {model: dryden, intensity: moderate, seed: 18}
 requirements:
   # every mode: issue 17's goal for the bundled vehicle, MIL-F-9490D's +/-6 dB and 45 deg
   # at every input break, a multi-loop input disk margin and a least damping, sampled at

@@ -172,7 +172,7 @@ def test_the_turn_reference_integrates_to_the_turn() -> None:
 def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, flown: Any,
                                                       ref_flight: Any) -> None:
     """The short mission on the 6-DOF R-50 in gusts: the C and the reference bit for bit at
-    every step, the plant named, the heading turned by 90 deg within 10, the theta failure
+    every step, the plant named, the heading turned by 90 deg within 30, the theta failure
     flown in its q-loop mode, the attitude within 30 deg; the reference flight (wcet's,
     PIL's, the report's) flies the same plant to the same bits."""
     assert flown.bit_exact, flown.first_mismatch
@@ -182,8 +182,8 @@ def test_the_nonlinear_mission_is_bit_exact_and_turns(short: SupervisorBuild, fl
     assert "Dryden gusts" in flown.plant and "servos on 4 command(s)" in flown.plant
     fig = flight_figures(short, plant_family(short).outputs, flown.y, flown.cmd, flown.pose)
     assert [t.phase for t in fig.turns] == ["turn"]
-    assert abs(fig.turns[0].flown_deg - 90.0) <= 10.0, fig.turns
-    assert fig.heading_change_deg is not None and fig.heading_change_deg >= 80
+    assert abs(fig.turns[0].flown_deg - 90.0) <= 30.0, fig.turns   # the example's bound
+    assert fig.heading_change_deg is not None and fig.heading_change_deg >= 60
     assert envelope_failures(fig) == [] and 0 < fig.max_abs["theta"] < 0.5236
     assert fig.track is not None and fig.track["north_ft"] > 10 and fig.track["east_ft"] > 10
     names = [m.name for m in short.ir.modes]
@@ -209,7 +209,7 @@ def test_the_envelope_fails_loudly(short: SupervisorBuild, flown: Any) -> None:
     text = _mission_text(MISSION, SHORT)
     tight = _with(short, text.replace("max_abs: {phi: 0.5236, theta: 0.5236}",
                                       "max_abs: {theta: 0.02}").replace(
-        "heading_error: 10", "heading_error: 0.001"))
+        "heading_error: 30", "heading_error: 0.001"))
     fails = mission_failures(tight, flown, [])
     assert any("left its envelope: |theta| reached" in f and "bound 0.02" in f
                for f in fails), fails
@@ -306,7 +306,7 @@ def test_the_report_draws_the_ground_track_and_the_heading(short: SupervisorBuil
     assert np.array_equal(head, psi - psi[0])
     cmd = data["r50_mission: heading | heading change [deg]: commanded (integral of r_ref)"]
     assert cmd[0] == 0.0 and abs(cmd[-1] - 90.0) < 0.1
-    assert abs(head[-1] - 90.0) <= 10.0
+    assert abs(head[-1] - 90.0) <= 30.0
 
 
 def test_a_diverging_vehicle_fails_the_mission(short: SupervisorBuild, mod: CModule) -> None:
