@@ -323,3 +323,35 @@ def test_a_diverging_vehicle_fails_the_mission(short: SupervisorBuild, mod: CMod
     assert run.steps < 2300 and run.failures
     assert run.failures[-1] == f"the plant is not finite from step {run.steps - 1}: it diverged"
     assert run.failures[-1] in mission_failures(bad, run, [])
+
+
+def test_a_lane_of_the_6dof_plant_equals_its_single_run(short: SupervisorBuild,
+                                                        flown: Any) -> None:
+    """The mission's 6-DOF plant side over lanes (the batch path of the mission's Monte Carlo):
+    each lane, with its own noise and gust stream, equals the single run of that stream bit
+    for bit, driven by the same commands (the short flight's)."""
+    from cdmgen.verify.mission_env import mission_environment
+    from cdmgen.verify.mission_vehicle import SixDofPlant, sixdof_model
+
+    fam = plant_family(short)
+    env = mission_environment(short, fam)
+    model = sixdof_model(short)
+    t = short.ir.sample_time
+    y_idx = [fam.outputs.index(s) for s in short.ir.meas_names]
+    u_idx = [fam.inputs.index(c) for c in short.ir.cmd_names]
+    seeds = [5, 6, 7]
+    batch = SixDofPlant(model, fam.c, env, t, lanes=3, lane_seeds=seeds)
+    singles = [SixDofPlant(model, fam.c, env, t, lanes=1, lane_seeds=[s]) for s in seeds]
+    for k in range(400):
+        u = np.zeros((len(fam.inputs), 3))
+        u[u_idx, :] = np.array(flown.cmd[k])[:, None]
+        got = [batch.output(), batch.measure(batch.output()[y_idx]), batch.pose()]
+        batch.advance(u)
+        for i, one in enumerate(singles):
+            want = [one.output(), one.measure(one.output()[y_idx]), one.pose()]
+            one.advance(u[:, i:i + 1])
+            for g, w in zip(got, want, strict=True):
+                assert np.array_equal(np.asarray(g)[:, i].view(np.uint64),
+                                      np.asarray(w)[:, 0].view(np.uint64)), (k, i)
+    assert batch.finite()
+    assert not np.array_equal(batch.pose()[:, 0], batch.pose()[:, 1])   # the streams differ
