@@ -6,9 +6,12 @@
  * IN is a sequence of records, each a one-byte opcode followed by its operands in the
  * controller's real type (little-endian, as the host stores them):
  *   'I'                                 name_init
- *   'S' x[max(NX,1)] cmd[NU] u32 u8     write the whole state (x, cmd, fault_count, status)
+ *   'S' x[max(NX,1)] cmd[NU] u32 u8     write the whole state (x, cmd, fault_count, status;
+ *                                       with -DCDMGEN_NS=<NS>, a reference shaper's state:
+ *                                       then sy[NS] sd[NS])
  *   'R' hold[NU] ref[NR] meas[NY]       name_reset; writes its int32 return code to OUT
  *   'T' ref[NR] meas[NY]                name_step; writes cmd[NU], then x, cmd, u32, u8
+ *                                       (and sy, sd)
  * TSC, when given, receives one uint64 per step: rdtsc ticks around the call (x86 only,
  * colour only: a VM's maxima are preemption). Under callgrind, --toggle-collect=<name>_step
  * restricts the counts to the step itself, whatever this file does around it.
@@ -64,6 +67,10 @@ static void put_state(const state_t *s, FILE *f)
     put(s->cmd, sizeof s->cmd, f);
     put(&s->fault_count, sizeof s->fault_count, f);
     put(&s->status, sizeof s->status, f);
+#ifdef CDMGEN_NS
+    put(s->sy, sizeof s->sy, f);
+    put(s->sd, sizeof s->sd, f);
+#endif
 }
 
 int main(int argc, char **argv)
@@ -100,6 +107,10 @@ int main(int argc, char **argv)
             get(s.cmd, sizeof s.cmd, in);
             get(&s.fault_count, sizeof s.fault_count, in);
             get(&s.status, sizeof s.status, in);
+#ifdef CDMGEN_NS
+            get(s.sy, sizeof s.sy, in);
+            get(s.sd, sizeof s.sd, in);
+#endif
         } else if (op == 'R') {
             int32_t code;
             get(hold, sizeof(real_t) * (size_t)NU, in);

@@ -137,7 +137,8 @@ def test_bad_environment_input_is_one_line_exit_2(tmp_path: Path, extra: dict, k
 def test_verify_json_shape(tmp_path: Path) -> None:
     data = yaml.safe_load((EXAMPLES / "acc_benchmark.yaml").read_text())
     data["name"] = "acc_json"
-    data["verify"] = {"duration": 20, "doublet": {"start": 1, "width": 5, "amplitude": 1},
+    # 60 s: the saturation scenario must see the loop come back (acc_benchmark takes ~40 s)
+    data["verify"] = {"duration": 60, "doublet": {"start": 1, "width": 5, "amplitude": 1},
                       "disturbance": {"time": 15, "area": 0.5, "width": 0.1},
                       "faults": {"dropout_at": 8, "dropout_length": 0.5, "stuck_at": 2,
                                  "stuck_length": 2}, "random_steps": 500}

@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from ..build_supervisor import SupervisorBuild
-from ..codegen.reference import State
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from .mission_plant import failure_windows, plant_family, references, step_inputs
 from .mission_state import _float_bits, ref_snapshot
@@ -26,7 +25,7 @@ Snapshot = tuple[tuple[int, ...], Any]
 def copy_state(st: SupState) -> SupState:
     """A deep copy of a supervisor state (the reference mutates its state in place)."""
     return SupState(st.mode, list(st.count), list(st.cmd), st.status,
-                    [State(list(m.x), list(m.cmd), m.fault_count, m.status) for m in st.modes],
+                    [m.copy() for m in st.modes],
                     rate=st.rate)
 
 
