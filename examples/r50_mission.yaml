@@ -208,10 +208,9 @@ verify:
   # 10 normalized units/s; ArduPilot's SITL likewise simulates servos it has no data for),
   # GPS-class velocity noise, attitude one frame late with 0.0005 rad of noise, and moderate
   # Dryden turbulence (MIL-F-8785C low altitude, W20 = 30 kt, at 50 ft: sigma_u 9.3 ft/s),
-  # seeded as r50_hover_full. On seeds 1 to 4 besides 18 the reference flight stayed within
-  # the envelope too (|theta| at most 0.12 rad, |phi| 0.20 rad, each turn within 22 deg;
-  # measured before the reference shaper joined the C: the Monte Carlo of the mission says
-  # what fraction of draws stays within it).
+  # seeded as r50_hover_full. On seeds 1 to 4 besides 18 the reference flight stays within
+  # the envelope too (|theta| at most 0.12 rad, |phi| 0.20 rad, each turn within 21 deg, the
+  # end within 0.6 ft/s); the Monte Carlo of the mission says what fraction of draws does.
   actuators:
     d_lon: {bandwidth: 60, damping: 0.7, rate_limit: 10}
     d_col: {bandwidth: 60, damping: 0.7, rate_limit: 10}
