@@ -415,3 +415,17 @@ def test_a_supervisor_with_a_reference_shaper_is_refused_never_flown_unchecked()
     assert not dataclasses.replace(mc, required=0.5).passed
     with pytest.raises(ConfigError, match="reference shaper"):
         cdmgen.mission_monte_carlo(sb.config, 3)
+
+
+def test_a_nonlinear_mission_is_refused_not_flown_on_the_linear_lanes() -> None:
+    """The lanes fly the conditions' linear plants: a mission on the 6-DOF plant is refused
+    (naming supervisor.mission), never Monte Carlo'd as a linear one."""
+    old = "  mission:\n"
+    assert old in TEXT
+    sb = build_supervisor(loads_config(TEXT.replace(old, old + "    plant: nonlinear\n"),
+                                       CFG.name))
+    with pytest.raises(ConfigError) as ei:
+        fly_batch(sb, None, FamilyLanes(plant_family(sb), 2))  # type: ignore[arg-type]
+    assert ei.value.key == "supervisor.mission"
+    assert "not the nonlinear 6-DOF" in str(ei.value)
+    assert "reference shaper" not in str(ei.value)

@@ -214,18 +214,33 @@ def mission_signals(sb: SupervisorBuild, plant: LanePlant
 
 
 def unsupported(sb: SupervisorBuild) -> str:
-    """Why the batch path cannot fly this supervisor (empty: it can).
+    """Why the batch path cannot fly this supervisor's mission (empty: it can).
 
-    The supervisor's batch reference does not yet replay a mode's reference shaper
-    (``codegen.reference_shaper``: its hand-over at a switch, its state in the recorded C
-    state): such a supervisor is refused, never flown unchecked.
+    Refused, never flown unchecked or flown as another mission:
+
+    - a mode's reference shaper (``codegen.reference_shaper``): the supervisor's batch
+      reference does not yet replay its hand-over at a switch and its recorded state;
+    - the nonlinear 6-DOF mission plant (``supervisor.mission.plant: nonlinear``): the lanes
+      fly the conditions' linear plants only;
+    - a turn (``supervisor.mission.phases[].turn``): the lanes fly the speed reference only.
     """
+    sup = sb.config.supervisor
+    assert sup is not None
+    why = []
     shaped = [sb.ir.modes[i].name for i in sb.ir.shaped_modes]
-    if not shaped:
+    if shaped:
+        why.append("it does not replay the reference shaper (codegen.reference_shaper: "
+                   f"modes {', '.join(shaped)})")
+    if sup.mission.plant == "nonlinear":
+        why.append("its lanes fly the conditions' linear plants, not the nonlinear 6-DOF "
+                   "R-50 (supervisor.mission.plant: nonlinear)")
+    if sup.mission.turns:
+        why.append("its lanes fly the speed reference only, not a turn's yaw-rate reference "
+                   "(supervisor.mission.phases[].turn)")
+    if not why:
         return ""
-    return (f"the batch path does not replay the reference shaper yet (codegen."
-            f"reference_shaper: modes {', '.join(shaped)}); cdmgen verify flies the mission "
-            f"with it, one lane")
+    return ("the batch path cannot fly this mission yet: " + "; ".join(why)
+            + "; cdmgen verify flies it, one lane")
 
 
 # the plant of a diverging lane overflows (and its casts to float32): expected, and counted
@@ -266,7 +281,8 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     """
     why = unsupported(sb)
     if why:
-        raise ConfigError(why, key="codegen.reference_shaper", source=sb.config.source.name)
+        raise ConfigError(why, key="codegen.reference_shaper" if sb.ir.shaped_modes
+                          else "supervisor.mission", source=sb.config.source.name)
     t_start, cpu_start = time.perf_counter(), time.thread_time()
     ir = sb.ir
     sup = sb.config.supervisor

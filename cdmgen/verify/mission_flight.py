@@ -16,16 +16,10 @@ import numpy as np
 from ..build_supervisor import SupervisorBuild
 from ..codegen.supervisor_ref import SupervisorReference, SupState
 from .mission_batch import Sensors
-from .mission_envlanes import mission_lanes
 from .mission_lanes import LanePlant
-from .mission_plant import (
-    SPEED,
-    failure_windows,
-    plant_family,
-    speed_reference,
-    step_inputs,
-)
+from .mission_plant import failure_windows, plant_family, references, step_inputs
 from .mission_state import _float_bits, ref_snapshot
+from .mission_vehicle import flight_plant
 
 Snapshot = tuple[tuple[int, ...], Any]
 
@@ -46,7 +40,8 @@ class MissionFlight:
     """The mission as flown, step by step.
 
     Per step: the inputs, the reference's state before it, the mode after it, the plant's
-    outputs ``y`` and the commands that drove it.
+    outputs ``y``, the commands that drove it and, on the 6-DOF plant, its ``pose``
+    (north, east, down [ft], phi, theta, psi [rad]); ``plant`` says which plant flew.
 
     ``mismatch`` is where the supervisor under test first differed from the reference ("":
     never, or no supervisor under test); ``steps`` those flown.
@@ -60,6 +55,8 @@ class MissionFlight:
     steps: int = 0
     y: list[Any] = field(default_factory=list)
     cmd: list[list[float]] = field(default_factory=list)
+    pose: list[Any] = field(default_factory=list)
+    plant: str = ""
 
 
 def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
@@ -67,9 +64,10 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
                 sensors: Sensors | None = None) -> MissionFlight:
     """The config's mission, closed loop, as ``cdmgen verify`` flies it.
 
-    The plant and its sensors (one lane of the config's mission plant,
-    :func:`~cdmgen.verify.mission_envlanes.mission_lanes`, unless ``plant`` is given) are
-    driven by ``board``'s commands when one is given (its commands
+    The plant (:func:`cdmgen.verify.mission_vehicle.flight_plant`: the linear family or the
+    6-DOF R-50, with the config's servos, sensors and gusts; on the linear family ``plant``
+    and ``sensors`` may give one lane of a mission plant and its sensors, as the batch
+    mission flies them) is driven by ``board``'s commands when one is given (its commands
     and state compared with the reference's, bit for bit, at every step), else by the
     reference's.
     """
@@ -81,8 +79,7 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     t = ir.sample_time
     n = round(m.duration / t) if max_steps is None else min(max_steps, round(m.duration / t))
     tt: Any = np.arange(n) * t
-    uref = speed_reference(m, tt)
-    i_ref = ir.ref_names.index(f"{SPEED}_ref")
+    refs_in = references(m, ir.ref_names, tt, sb.config.source.name)
     windows = [(ir.meas_names.index(sig), k0, k1) for sig, k0, k1 in failure_windows(m, t)]
     y_idx = [fam.outputs.index(s) for s in ir.meas_names]
     u_idx = [fam.inputs.index(c) for c in ir.cmd_names]
@@ -90,17 +87,17 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
     names = [mm.name for mm in ir.modes]
     ref = SupervisorReference(ir)
     st = ref.init()
-    if plant is None:
-        plant, sensors = mission_lanes(sb, fam, 1)
+    plant_ = flight_plant(sb, fam, y_idx, plant, sensors)
     u = np.zeros((len(fam.inputs), 1))
     delay = sb.config.discretization.computation_delay
     pending = [0.0] * sb.ir.nu
-    out = MissionFlight()
+    out = MissionFlight(plant=plant_.description)
     for k in range(n):
-        y = plant.output()[:, 0]
-        # servos, sensors and gusts on the plant side (verify.actuators ...)
-        sensed = None if sensors is None else sensors(k, y[y_idx][:, None])[:, 0]
-        refs, meas = step_inputs(k, y, y_idx, windows, i_ref, uref, ir.nr, f, sensed)
+        yy = plant_.output()
+        y = yy[:, 0]
+        sensed = plant_.measure(yy[y_idx])
+        refs, meas = step_inputs(k, y, y_idx, windows, refs_in, ir.nr, f,
+                                 None if sensed is None else sensed[:, 0])
         out.states.append(copy_state(st))
         out.inputs.append(tuple(float(a) for a in (*refs, *meas)))
         before = st.mode
@@ -121,14 +118,17 @@ def fly_mission(sb: SupervisorBuild, max_steps: int | None = None,
         out.modes.append(st.mode)
         out.y.append(y)
         out.cmd.append([float(c) for c in cmd])
+        pose = plant_.pose()
+        if pose is not None:
+            out.pose.append(pose[:, 0])
         out.steps = k + 1
-        if not plant.finite()[0]:
+        if not plant_.finite():
             break
         applied = [float(c) for c in cmd]
         if delay:  # discretization.computation_delay: applied one period late
             applied, pending = pending, applied
         u[u_idx, 0] = applied
-        plant.advance(u)
+        plant_.advance(u)
     return out
 
 
