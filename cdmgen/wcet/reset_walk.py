@@ -17,10 +17,11 @@ that they cannot happen:
   the family finds inputs whose ``part`` is one by searching one input ulp by ulp.
 - **the first guess not ordered** (``chk`` NaN): only when ``part`` is not finite (a finite
   ``part`` and ``|h| <= max`` give a finite or infinite, never NaN, ``chk``).
-  :func:`part_bounds` bounds ``|part|`` over every finite input in exact rational
-  arithmetic, every rounding inflated by half an ulp: a bound below the type's largest
-  value proves ``part`` (and ``xr``, ``chk`` at every move) finite. The C's outcomes
-  that need an unordered compare are found in the binary by :func:`unordered_only`.
+  :func:`part_bounds` bounds ``|part|`` over every finite input (a shaped reference
+  unbounded: the shaper's output from a handed-over state) in exact rational arithmetic,
+  every rounding inflated by half an ulp: a bound below the type's largest value proves
+  ``part`` (and ``xr``, ``chk`` at every move) finite. The C's outcomes that need an
+  unordered compare are found in the binary by :func:`unordered_only`.
 """
 
 from __future__ import annotations
@@ -76,11 +77,13 @@ def part_bounds(ir: ControllerIR) -> list[Fraction | None]:
     """Per command: a bound on ``|part|`` of its reset walk over every input the walk sees.
 
     The walk runs only for finite held commands and finite checked inputs (``|v| <= max``;
-    an input that is not checked is unbounded). The bound follows the reset's arithmetic:
-    the steady states first, then each command's ``part`` (its output without the reset
-    state's term, over the states set so far) and its reset state (``h - part`` moved at
-    most :data:`WALK_MOVES` ulps, each move at most one ulp of its magnitude). None for a
-    command without a walk, or when some rounding on the way may overflow (no proof).
+    an input that is not checked is unbounded, and so is a shaped reference: the term is
+    the shaper's output, which a handed-over shaper state can make infinite). The bound
+    follows the reset's arithmetic: the steady states first, then each command's ``part``
+    (its output without the reset state's term, over the states set so far) and its reset
+    state (``h - part`` moved at most :data:`WALK_MOVES` ulps, each move at most one ulp
+    of its magnitude). None for a command without a walk, or when some rounding on the way
+    may overflow (no proof).
 
     Returns
     -------
@@ -88,7 +91,12 @@ def part_bounds(ir: ControllerIR) -> list[Fraction | None]:
         Exact rational bounds, one per command.
     """
     top, u, eta = _fp(ir.dtype)
-    bv: list[Fraction | None] = [top if i in ir.checked_inputs else None for i in range(ir.nv)]
+    # a shaped reference's term is the shaper's output rs, not the checked input: at a
+    # supervisor switch the shaper starts from the state the outgoing mode hands over
+    # (any finite y and d), from which rs = t - ((t - y) - dn) can be +-Inf: no bound
+    shaped = ir.shaped
+    bv: list[Fraction | None] = [top if i in ir.checked_inputs and i not in shaped else None
+                                 for i in range(ir.nv)]
     bx: list[Fraction | None] = [Fraction(0)] * ir.nx
     for i, st in enumerate(ir.steady):
         if st is not None and st.terms:

@@ -167,11 +167,11 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
                    else "invalid mode value")
             probes = _constructed(ir, dst, k0, walked, rng)
             for w, (j, probe) in enumerate(zip(walked, probes, strict=True)):
-                for label, hold, v in probe:
+                for label, hold, v, shaper in probe:
                     if not rare & want[w] - seen[w]:
                         break
                     calls.clear()
-                    start, vv = _switch_start(ref, k0, dst, hold, v)
+                    start, vv = _switch_start(ref, k0, dst, hold, v, shaper)
                     st = copy_state(start)
                     if k0 < 0:
                         st.mode = INVALID_MODE
@@ -259,17 +259,29 @@ def reset_walk_runs(sb: SupervisorBuild, candidates: int = 4000, seed: int = 202
     return out, undriven
 
 
+#: A shaper state ``(sy, sd)`` of the mode switched from (its shaped references and
+#: their last moves), or None: the state ``init`` gives (at rest at 0).
+Shaper = tuple[list[float], list[float]] | None
+#: A built candidate: (label, held commands, inputs, the outgoing mode's shaper state).
+Candidate = tuple[str, list[float], list[float], Shaper]
+
+
 def _switch_start(ref: SupervisorReference, k: int, dst: int, hold: Sequence[float],
-                  v: Sequence[float]) -> tuple[SupState, tuple[float, ...]]:
+                  v: Sequence[float], shaper: Shaper = None
+                  ) -> tuple[SupState, tuple[float, ...]]:
     """The state one step before a switch into ``dst``, and its inputs.
 
-    Transition ``k``'s guard driven, its counter one short of the dwell, ``hold`` in force
-    (``k < 0``: the state in ``dst``, to be given an invalid mode value: the safe mode).
+    Transition ``k``'s guard driven, its counter one short of the dwell, ``hold`` in force,
+    the outgoing mode's shaper state ``shaper`` (None: at rest) (``k < 0``: the state in
+    ``dst``, to be given an invalid mode value: the safe mode).
     """
     ir = ref.ir
     st = ref.init()
     st.mode = ir.transitions[k].src if k >= 0 else dst
     st.cmd = [_t(ir.dtype, h) for h in hold]
+    if shaper is not None and k >= 0:
+        st.modes[st.mode].sy = [_t(ir.dtype, a) for a in shaper[0]]
+        st.modes[st.mode].sd = [_t(ir.dtype, a) for a in shaper[1]]
     w = list(v)
     if k >= 0:
         st.count[k] = ir.transitions[k].dwell - 1
@@ -287,7 +299,7 @@ def _power_of_two_hold(c: Any) -> float:
 
 
 def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
-                 rng: np.random.Generator) -> list[list[tuple[str, list[float], list[float]]]]:
+                 rng: np.random.Generator) -> list[list[Candidate]]:
     """Candidates built for the rare outcomes of each walked command of mode ``dst``.
 
     Per walked command: (label, held commands, inputs) of a switch by transition ``k`` (or
@@ -299,7 +311,10 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
       takes there are the ties whose first move improves;
     - *first guess NaN*: every input of the mode at ``+-max``, the signs those of the
       coefficients of each steady state and of the command's output, and random ones (a
-      state or ``part`` overflowing).
+      state or ``part`` overflowing); with a reference shaper handed over at the switch,
+      the outgoing mode's shaper state at ``y = d = +-max`` (the inputs 0): the first move
+      ``dn = -+max`` of the error ``e = t - y = -+max`` gives ``rs = t - (e - dn) = +-Inf``,
+      and a ``part`` with a shaped reference's term is not finite.
     """
     ref = SupervisorReference(ir)
     mode = ir.modes[dst]
@@ -325,9 +340,11 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
         ref.step(start, vv[:ir.nr], vv[ir.nr:])
         return list(got)
 
-    out: list[list[tuple[str, list[float], list[float]]]] = []
+    out: list[list[Candidate]] = []
+    src = ir.transitions[k].src if k >= 0 else None
+    handed = ir.shaper_handover(dst, src) if src is not None else ()
     for w, j in enumerate(walked):
-        cands: list[tuple[str, list[float], list[float]]] = []
+        cands: list[Candidate] = []
         h = _power_of_two_hold(ctl.commands[j])
         hold = [0.0] * ir.nu
         hold[j] = h
@@ -350,7 +367,8 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
                 vi = zero[i] + (-0.75 * h * float(rng.uniform(0.85, 1.15)) - float(p0[w])) / g
                 v = list(zero)
                 v[i] = vi
-                cands.append((f"held at {h:g}, input {ir.input_names[i]} = {vi:.9g}", hold, v))
+                cands.append((f"held at {h:g}, input {ir.input_names[i]} = {vi:.9g}", hold, v,
+                              None))
         signs: list[list[float]] = []
         for st in (*ctl.steady, ctl.outputs[j]):
             if st is not None and st.terms:
@@ -362,7 +380,13 @@ def _constructed(ir: SupervisorIR, dst: int, k: int, walked: Sequence[int],
         signs += [[float(rng.choice([-1.0, 1.0])) for _ in range(ir.nv)] for _ in range(64)]
         for sg in signs:
             v = [top * a if i in free else 0.0 for i, a in enumerate(sg)]
-            cands.append(("inputs at +-max", [0.0] * ir.nu, v))
+            cands.append(("inputs at +-max", [0.0] * ir.nu, v, None))
+        if src is not None and handed:
+            ns = ir.modes[src].controller.ns
+            for sgn in (1.0, -1.0):
+                cands.append((f"{ir.modes[src].name}'s shaper state at y = d = {sgn:+g} max",
+                              [0.0] * ir.nu, [0.0] * ir.nv,
+                              ([sgn * top] * ns, [sgn * top] * ns)))
         out.append(cands)
     del cref._solve_reset
     return out
