@@ -165,8 +165,9 @@ def test_reset_walk_outcomes(sb: SupervisorBuild) -> None:
 def test_nan_only_outcomes_run_only_on_a_nan_walk(tmp_path: Path) -> None:
     """The binary analysis behind the NaN-first-guess proofs agrees with execution.
 
-    On examples/r50_mission.yaml (four walks a mode, two whose part can overflow; the
-    single walk of supervisor_lon compiles without a NaN-only slot).
+    On examples/r50_mission.yaml (four walks a mode, each with a shaped reference's term:
+    its part overflows from a handed-over shaper state; the single walk of supervisor_lon
+    compiles without a NaN-only slot).
 
     Every IT-slot outcome of the modes' resets that the flag analysis says only an
     unordered compare reaches is executed by no switch step whose walk of that command
@@ -187,8 +188,11 @@ def test_nan_only_outcomes_run_only_on_a_nan_walk(tmp_path: Path) -> None:
     image = Image(cb.elf)
     ctl = EmulatedSupervisor(Emulator(image), sb)
     src = sb.files[f"{sb.ir.name}.c"].splitlines()
-    resets = [f"{sb.ir.name}_{m.name}_reset" for m in sb.ir.modes
-              if f"{sb.ir.name}_{m.name}_reset" in image.symbols]
+    # with a reference shaper the walks are in name_reset_at_ (name_reset's and the
+    # switch's shared path)
+    resets = [f for m in sb.ir.modes
+              for f in (f"{sb.ir.name}_{m.name}_reset", f"{sb.ir.name}_{m.name}_reset_at_")
+              if f in image.symbols]
     claims = {}
     for pt in branch_points(image, resets):
         got = walk_nan_outcome(image, sb, src, pt)
