@@ -11,6 +11,7 @@
  */
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include CDMGEN_HEADER
 
@@ -29,6 +30,10 @@ void CDMGEN_FN(_batch_step)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batc
 void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *lanes,
                              const cdmgen_batch_real_t *hold, const cdmgen_batch_real_t *ref,
                              const cdmgen_batch_real_t *meas, int *codes);
+
+void CDMGEN_FN(_batch_advance)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batch_real_t *v,
+                               cdmgen_batch_real_t *cmd, unsigned char *rec,
+                               size_t rec_stride);
 
 void CDMGEN_FN(_batch_init)(cdmgen_batch_state_t *s, size_t n)
 {
@@ -68,6 +73,38 @@ void CDMGEN_FN(_batch_step)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batc
     }
 }
 
+/* One step of every lane, in place, recorded word by word (cdmgen.verify.sup_lanes): s[l]
+ * steps on v (nv, n) lanes-last, [ref; meas] as the step reads them (v[i * n + l]); its
+ * commands go to cmd (nu, n); then its whole state, read as sizeof(name_state_t) /
+ * sizeof(name_real_t) words of sizeof(name_real_t) bytes each, is transposed into rec: word
+ * w of lane l at byte (w * rec_stride + l) * sizeof(name_real_t) (rec_stride in words: the
+ * records of many steps interleave). The batch reference replays from those words. Each
+ * lane is exactly one call of the generated function. */
+void CDMGEN_FN(_batch_advance)(cdmgen_batch_state_t *s, size_t n, const cdmgen_batch_real_t *v,
+                               cdmgen_batch_real_t *cmd, unsigned char *rec,
+                               size_t rec_stride)
+{
+    cdmgen_batch_real_t r[CDMGEN_BUF(CDMGEN_NR)];
+    cdmgen_batch_real_t m[CDMGEN_BUF(CDMGEN_NY)];
+    cdmgen_batch_real_t c[CDMGEN_BUF(CDMGEN_NU)];
+    const cdmgen_batch_real_t *meas = v + (size_t)CDMGEN_NR * n;
+    const size_t ws = sizeof(cdmgen_batch_real_t);
+    const size_t nw = sizeof(cdmgen_batch_state_t) / sizeof(cdmgen_batch_real_t);
+    size_t l, j, w;
+    r[0] = m[0] = c[0] = 0;
+    for (l = 0u; l < n; ++l) {
+        const unsigned char *b = (const unsigned char *)&s[l];
+        cdmgen_batch_gather(r, m, v, meas, n, l);
+        CDMGEN_FN(_step)(&s[l], r, m, c);
+        for (j = 0u; j < (size_t)CDMGEN_NU; ++j) {
+            cmd[j * n + l] = c[j];
+        }
+        for (w = 0u; w < nw; ++w) {
+            (void)memcpy(rec + (w * rec_stride + l) * ws, b + w * ws, ws);
+        }
+    }
+}
+
 void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *lanes,
                              const cdmgen_batch_real_t *hold, const cdmgen_batch_real_t *ref,
                              const cdmgen_batch_real_t *meas, int *codes)
@@ -87,6 +124,156 @@ void CDMGEN_FN(_batch_reset)(cdmgen_batch_state_t *s, size_t n, const uint8_t *l
             h[j] = hold[j * n + l];
         }
         codes[l] = CDMGEN_FN(_reset)(&s[l], h, r, m);
+    }
+}
+
+/* Lanes-last plant rows (cdmgen.verify.mission_lanes): out[i * n + l] = sum_j m[i][j][l]
+ * z[j * n + l] for rows i and lanes l, each lane's row summed left to right from the j = 0
+ * product; m is (rows, k, n) lanes-last (one matrix per lane: m[(i * k + j) * n + l]) or,
+ * with per_lane == 0, one (rows, k) row-major matrix shared by every lane. The loops over
+ * the lanes are contiguous (vectorised) and reorder no lane's operations; -ffp-contract=off
+ * keeps every product and sum separately rounded, as numpy computes them. */
+void CDMGEN_FN(_batch_rows)(size_t n, int rows, int k, const double *m, int per_lane,
+                            const double *z, double *out);
+
+void CDMGEN_FN(_batch_rows)(size_t n, int rows, int k, const double *m, int per_lane,
+                            const double *z, double *out)
+{
+    int i, j;
+    size_t l;
+    for (i = 0; i < rows; ++i) {
+        double *restrict o = out + (size_t)i * n;
+        if (k <= 0) {
+            for (l = 0u; l < n; ++l) {
+                o[l] = 0.0;
+            }
+        } else if (per_lane != 0) {
+            const double *restrict mi = m + (size_t)i * (size_t)k * n;
+            for (l = 0u; l < n; ++l) {
+                o[l] = mi[l] * z[l];
+            }
+            for (j = 1; j < k; ++j) {
+                const double *restrict mij = mi + (size_t)j * n;
+                const double *restrict zj = z + (size_t)j * n;
+                for (l = 0u; l < n; ++l) {
+                    o[l] = o[l] + mij[l] * zj[l];
+                }
+            }
+        } else {
+            const double *mi = m + (size_t)i * (size_t)k;
+            const double m0 = mi[0];
+            for (l = 0u; l < n; ++l) {
+                o[l] = m0 * z[l];
+            }
+            for (j = 1; j < k; ++j) {
+                const double mj = mi[j];
+                const double *restrict zj = z + (size_t)j * n;
+                for (l = 0u; l < n; ++l) {
+                    o[l] = o[l] + mj * zj[l];
+                }
+            }
+        }
+    }
+}
+
+/* The interpolated plant step of cdmgen.verify.mission_lanes.FamilyLanes: out[i * n + l] =
+ * a + w[l] * b, with a and b the lanes-last row sums of name_batch_rows over base and slope
+ * (rows, k, n), each from the j = 0 product left to right; b * w rounded, then added to a
+ * (the order of the numpy twin: a; b; b *= w; a += b). k >= 1. */
+void CDMGEN_FN(_batch_blend)(size_t n, int rows, int k, const double *base,
+                             const double *slope, const double *w, const double *z,
+                             double *out);
+
+#define CDMGEN_CHUNK 256u
+
+void CDMGEN_FN(_batch_blend)(size_t n, int rows, int k, const double *base,
+                             const double *slope, const double *w, const double *z,
+                             double *out)
+{
+    double acc_a[CDMGEN_CHUNK], acc_b[CDMGEN_CHUNK];
+    int i, j;
+    size_t l0, q, m;
+    for (i = 0; i < rows && k > 0; ++i) {
+        const double *bi = base + (size_t)i * (size_t)k * n;
+        const double *si = slope + (size_t)i * (size_t)k * n;
+        for (l0 = 0u; l0 < n; l0 += CDMGEN_CHUNK) {
+            m = (n - l0 < CDMGEN_CHUNK) ? n - l0 : CDMGEN_CHUNK;
+            for (q = 0u; q < m; ++q) {
+                acc_a[q] = bi[l0 + q] * z[l0 + q];
+                acc_b[q] = si[l0 + q] * z[l0 + q];
+            }
+            for (j = 1; j < k; ++j) {
+                const double *restrict bij = bi + (size_t)j * n + l0;
+                const double *restrict sij = si + (size_t)j * n + l0;
+                const double *restrict zj = z + (size_t)j * n + l0;
+                for (q = 0u; q < m; ++q) {
+                    acc_a[q] = acc_a[q] + bij[q] * zj[q];
+                    acc_b[q] = acc_b[q] + sij[q] * zj[q];
+                }
+            }
+            for (q = 0u; q < m; ++q) {
+                out[(size_t)i * n + l0 + q] = acc_a[q] + acc_b[q] * w[l0 + q];
+            }
+        }
+    }
+}
+
+/* The servos of cdmgen.verify.mission_envlanes.EnvLanes over one frame, lanes last. s is
+ * (2k, n): the k servo outputs y, then their k rates v. Per sub-step j (sub of them) the
+ * states are written to hist rows j * 2k .. j * 2k + 2k - 1, then each servo i steps its
+ * exact ZOH (coef is 6 x k: a11, a12, b1, a21, a22, b2) from its input u[i]:
+ * yn = a11 y; yn += a12 v; yn += b1 u; vn = a21 y; vn += a22 v; vn += b2 u; and, when
+ * limited, the rate limit of cdmgen.plant.actuators.limit (acting[l] = 1 where it clips):
+ * v = clip(vn, -rate, rate); d = clip(yn - y, -rh, rh); y = y + d (rh = rate * h, infinite
+ * rates included). The order of the numpy twin (EnvLanes._servos); -ffp-contract=off. */
+void CDMGEN_FN(_batch_servos)(size_t n, int k, int sub, int limited, const double *coef,
+                              const double *rate, const double *rh, const double *u,
+                              double *s, double *hist, unsigned char *acting);
+
+void CDMGEN_FN(_batch_servos)(size_t n, int k, int sub, int limited, const double *coef,
+                              const double *rate, const double *rh, const double *u,
+                              double *s, double *hist, unsigned char *acting)
+{
+    int i, j;
+    size_t l;
+    const size_t kk = (size_t)k;
+    for (j = 0; j < sub; ++j) {
+        double *hj = hist + (size_t)j * 2u * kk * n;
+        for (i = 0; i < k; ++i) {
+            const size_t ii = (size_t)i;
+            const double a11 = coef[ii], a12 = coef[kk + ii], b1 = coef[2u * kk + ii];
+            const double a21 = coef[3u * kk + ii], a22 = coef[4u * kk + ii];
+            const double b2 = coef[5u * kk + ii];
+            const double r = rate[ii], q = rh[ii];
+            double *restrict y = s + ii * n;
+            double *restrict v = s + (kk + ii) * n;
+            double *restrict hy = hj + ii * n;
+            double *restrict hv = hj + (kk + ii) * n;
+            const double *restrict ui = u + ii * n;
+            for (l = 0u; l < n; ++l) {
+                const double y0 = y[l], v0 = v[l];
+                double yn, vn, d;
+                hy[l] = y0;
+                hv[l] = v0;
+                yn = a11 * y0;
+                yn = yn + a12 * v0;
+                yn = yn + b1 * ui[l];
+                vn = a21 * y0;
+                vn = vn + a22 * v0;
+                vn = vn + b2 * ui[l];
+                if (limited != 0) {
+                    d = yn - y0;
+                    if (vn > r || vn < -r || d > q || d < -q) {
+                        acting[l] = 1u;
+                    }
+                    vn = (vn < -r) ? -r : ((vn > r) ? r : vn);
+                    d = (d < -q) ? -q : ((d > q) ? q : d);
+                    yn = y0 + d;
+                }
+                y[l] = yn;
+                v[l] = vn;
+            }
+        }
     }
 }
 

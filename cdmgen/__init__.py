@@ -13,17 +13,28 @@ The public API is what this package names (python-control style)::
     r = cdmgen.verify(b); r.passed
 
 :func:`design`, :func:`build`, :func:`verify`, :func:`wcet`, :func:`pil`, :func:`report`,
-:func:`trim`, :func:`tune` and the
-:class:`Design` and :class:`Build` they return; :class:`ConfigError` (bad input) and
-:class:`CheckFailed` (a check failed). Nothing else is promised. The command line
-(``cdmgen --help``) is a thin layer over the same functions; the manual (docs/, ``make
-docs``) documents both.
+:func:`trim`, :func:`tune`, :func:`mission_monte_carlo` and the :class:`Design` and
+:class:`Build` they return; :class:`ConfigError` (bad input) and :class:`CheckFailed` (a
+check failed). Nothing else is promised. The command line (``cdmgen --help``) is a thin
+layer over the same functions; the manual (docs/, ``make docs``) documents both.
 """
 
 import sys
 import types
 
-from .api import Build, Design, build, design, pil, report, trim, tune, verify, wcet
+from .api import (
+    Build,
+    Design,
+    build,
+    design,
+    mission_monte_carlo,
+    pil,
+    report,
+    trim,
+    tune,
+    verify,
+    wcet,
+)
 from .errors import CdmgenError, CheckFailed, ConfigError
 from .version import __version__
 
@@ -47,4 +58,5 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 __all__ = ["Build", "CdmgenError", "CheckFailed", "ConfigError", "Design", "__version__",
-           "build", "design", "pil", "report", "trim", "tune", "verify", "wcet"]
+           "build", "design", "mission_monte_carlo", "pil", "report", "trim", "tune", "verify",
+           "wcet"]

@@ -86,6 +86,10 @@ design:
 plant: {builtin: r50, trim: {u0: 10, v0: 1, w0: 0.5}}
 design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2}
 """,
+    # the mission's Monte Carlo keys (docs/guide/monte_carlo.md) on the supervisor test case
+    "mission_envelope": (ROOT / "tests" / "cases" / "supervisor_lon.yaml").read_text().replace(
+        "  mission:\n", "  mission:\n    monte_carlo: 200\n    envelope: {max_abs: {theta: "
+        "0.4}, pinned: 2, end_speed_share: 0.1, required: 0.95}\n"),
     "requirements": """
 plant: {builtin: r50}
 design: {input: d_lon, outputs: [u, theta, w], gammas: [2.5, 2, 2, 2, 2], tau: 2}
