@@ -220,6 +220,10 @@ def test_independent_harness_matches_the_manifest_recursion(built: tuple[Path, s
     cast = np.float32 if dtype == "float32" else np.float64
     # small random inputs so that no limit is reached (the recursion is before limits)
     v = (rng.standard_normal((n, nv)) * 1e-3).astype(cast).astype(float)
+    if "reference_shaper" in man:
+        # the recursion is the loop's from the shaped references: hold the references at 0,
+        # which the shaper passes exactly (tests/test_shaper.py checks the shaper itself)
+        v[:, :len(man["signals"]["ref"])] = 0.0
     text = f"{n}\n" + "\n".join(" ".join(repr(float(x)) for x in row) for row in v) + "\n"
     out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
     got = np.array([float(x) for x in out.stdout.split()]).reshape(n, -1)

@@ -7,6 +7,7 @@ and the report's Monte Carlo perturbs them, through the same mechanism as the R-
 
 from __future__ import annotations
 
+import dataclasses
 from fractions import Fraction
 from pathlib import Path
 
@@ -324,9 +325,15 @@ def test_a_perturbation_that_degenerates_the_plant_is_bad_input() -> None:
     """m at -100 % puts a zero in front of the denominator: named, not a traceback."""
     from cdmgen.errors import DesignError
 
-    res = build(loads_config(MSD.replace("{k: 0.3, c: 0.3}", "{m: 1.0}")))
+    cfg = loads_config(MSD.replace("{k: 0.3, c: 0.3}", "{m: 1.0}"))
+    # the build's margins over the corners meet it first (issue 17), as verify's scenarios do
     with pytest.raises(DesignError, match=r"corner m-100%.*leading coefficient") as err:
-        perturbed_plants(res)
+        build(cfg)
+    assert err.value.key == "verify.perturbations"
+    res = build(loads_config(MSD))
+    bad = dataclasses.replace(res, config=cfg)
+    with pytest.raises(DesignError, match=r"corner m-100%.*leading coefficient") as err:
+        perturbed_plants(bad)
     assert err.value.key == "verify.perturbations"
 
 

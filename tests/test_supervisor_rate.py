@@ -206,7 +206,7 @@ def test_the_controller_knows_the_applied_command(sb: SupervisorBuild) -> None:
     ir = sb.ir
     ref = SupervisorReference(ir)
     naive = SupervisorReference(ir)
-    naive._limit = lambda s, m, cmd, rr, yy: (  # type: ignore[method-assign]
+    naive._limit = lambda s, m, cmd, rr, yy, shaper=None: (  # type: ignore[method-assign]
         naive.rate_clamp(s.cmd, cmd)[0], s.modes[m].status)
     gaps: list[list[float]] = []
     for r in (ref, naive):
@@ -274,7 +274,8 @@ def test_mission_verify_passes_with_the_limit(sb: SupervisorBuild) -> None:
 def test_mission_check_catches_a_wrong_reference(sb: SupervisorBuild, mod: CModule,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """A reference whose limiter does not re-enter the controller: the mission says so."""
-    def naive(self: Any, s: Any, m: int, cmd: Any, rr: Any, yy: Any) -> Any:
+    def naive(self: Any, s: Any, m: int, cmd: Any, rr: Any, yy: Any, shaper: Any = None
+              ) -> Any:
         return self.rate_clamp(s.cmd, cmd)[0], s.modes[m].status
 
     monkeypatch.setattr(SupervisorReference, "_limit", naive)

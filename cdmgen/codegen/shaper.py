@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from decimal import ROUND_FLOOR, Decimal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +44,8 @@ SHARES = (0.5, 0.25, 0.25)
 TAIL = 1e-10
 MAX_STEPS = 400_000
 KEY = "codegen.reference_shaper"
+#: significant decimal digits of a sized limit (rounded down: see :func:`floor_digits`)
+SIZED_DIGITS = 4
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,22 @@ class ShaperSizing:
         return ShaperIR(refs=tuple(out), margin=self.margin) if out else None
 
 
+def floor_digits(x: float, digits: int = SIZED_DIGITS) -> float:
+    """``x`` rounded down to ``digits`` significant decimal digits (NaN, inf, <= 0: as is).
+
+    A sized limit comes from float step responses (matrix powers through BLAS) whose last
+    bits depend on the machine's kernels; the limits reach the C, which must not (docs/guide/
+    determinism.md). Rounded down to 4 digits, a limit is the same on every machine unless its
+    exact value lies within about 1e-12 of a 4-digit boundary, and never larger than sized
+    (the command bound stays within its share of the travel).
+    """
+    if not (math.isfinite(x) and x > 0.0):
+        return x
+    d = Decimal(repr(x))
+    e = d.adjusted() - digits + 1
+    return float(d.scaleb(-e).to_integral_value(rounding=ROUND_FLOOR).scaleb(e))
+
+
 def size_shaper(spec: ShaperSpec, ref_names: tuple[str, ...], cmd_names: tuple[str, ...],
                 limits: list[tuple[float, float] | None], terms: LoopTerms | None
                 ) -> ShaperSizing:
@@ -269,9 +288,8 @@ def size_shaper(spec: ShaperSpec, ref_names: tuple[str, ...], cmd_names: tuple[s
                               "travel: nothing is left to size the others", KEY)
         parts = [_share(c, s * left, want_auto) for c, s in
                  zip((terms.g0, terms.g1, terms.h2), SHARES, strict=True)]
-        mag[want_auto] = parts[0][want_auto]
-        rate[want_auto] = parts[1][want_auto]
-        acc[want_auto] = parts[2][want_auto]
+        for arr, part in zip((mag, rate, acc), parts, strict=True):
+            arr[want_auto] = [floor_digits(float(v)) for v in part[want_auto]]
         lines.append(f"sized on the sampled-data loop ({terms.steps} samples of each "
                      f"reference's step response): every limited command within "
                      f"{1 - MARGIN:.0%} of its travel with all references at their limits at "
@@ -307,5 +325,5 @@ def size_shaper(spec: ShaperSpec, ref_names: tuple[str, ...], cmd_names: tuple[s
                         lines=tuple(lines), bound=bound)
 
 
-__all__ = ["MARGIN", "SHARES", "LoopTerms", "ShaperSizing", "loop_terms", "size_shaper",
-           "step_responses", "travel"]
+__all__ = ["MARGIN", "SHARES", "SIZED_DIGITS", "LoopTerms", "ShaperSizing", "floor_digits",
+           "loop_terms", "size_shaper", "step_responses", "travel"]

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from .. import exact
 from ..config.core import Config, PlantSpec
+from ..errors import DesignError
 from ..plant.core import Plant, build
 from ..plant.corners import corner_overrides
 from .breaks import Grid, LoopModel, margin_set
@@ -344,14 +345,23 @@ def corner_plants(cfg: Config, nominal: Plant) -> list[tuple[str, Plant]]:
         return []
     v = cfg.verify
     pert = v.coupled_perturbations if v.coupled_perturbations is not None else v.perturbations
-    return list(_corners(cfg.plant, tuple(pert), tuple(sorted(nominal.parameters.items()))))
+    key = ("verify.coupled_perturbations" if v.coupled_perturbations is not None
+           else "verify.perturbations")
+    return list(_corners(cfg.plant, tuple(pert), tuple(sorted(nominal.parameters.items())),
+                         key))
 
 
 @functools.lru_cache(maxsize=32)
 def _corners(spec: PlantSpec, pert: tuple[tuple[str, float], ...],
-             params: tuple[tuple[str, Fraction], ...]) -> tuple[tuple[str, Plant], ...]:
-    return tuple((label, build(spec, over))
-                 for label, over in corner_overrides(dict(params), pert))
+             params: tuple[tuple[str, Fraction], ...], key: str
+             ) -> tuple[tuple[str, Plant], ...]:
+    out = []
+    for label, over in corner_overrides(dict(params), pert):
+        try:
+            out.append((label, build(spec, over)))
+        except DesignError as err:   # a perturbation that degenerates the plant: bad input
+            raise DesignError(f"corner {label}: {err.message}", key) from None
+    return tuple(out)
 
 
 def perturbation_amounts(cfg: Config, nominal: Plant) -> tuple[tuple[str, float], ...]:
