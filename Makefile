@@ -27,7 +27,7 @@ example: setup
 # for one process): a module whose tests share one costly fixture is one xdist_group
 TEST_JOBS ?= auto
 test: setup
-	$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup --durations=15
 	$(VENV)/bin/ruff check cdmgen tests
 	$(VENV)/bin/mypy
 

@@ -25,9 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..build_supervisor import SupervisorBuild
-from ..config.supervisor import DEFAULT_ATTITUDE, EnvelopeSpec
+from ..config.supervisor import EnvelopeSpec
 from ..errors import ConfigError
 from .mission_batch import MissionBatch
+from .mission_checks import stated_bounds
 
 Array = NDArray[np.float64]
 
@@ -36,42 +37,15 @@ def bounds(sb: SupervisorBuild, outputs: tuple[str, ...]
            ) -> tuple[tuple[tuple[str, float], ...], tuple[str, ...]]:
     """The ``max_abs`` bounds that apply to a plant's outputs, and notes on the defaults.
 
+    The same as verify's (:func:`cdmgen.verify.mission_checks.stated_bounds`), on every
+    mission plant.
+
     Raises
     ------
     ConfigError
         A stated bound names no output of the mission plant.
     """
-    sup = sb.config.supervisor
-    assert sup is not None
-    env = sup.mission.envelope
-    notes: list[str] = []
-    got: tuple[tuple[str, float], ...]
-    if env.max_abs is None:
-        got = tuple((s, DEFAULT_ATTITUDE) for s in ("phi", "theta") if s in outputs)
-        if got:
-            notes.append(f"{' and '.join(s for s, _ in got)} within 30 deg (0.524 rad): the "
-                         "default bound (ArduPilot's default ANGLE_MAX), an ASSUMPTION: state "
-                         "the vehicle's under supervisor.mission.envelope.max_abs")
-    else:
-        for s, _b in env.max_abs:
-            if s not in outputs:
-                raise sb.config.source.error(f"{env.key}.max_abs.{s}",
-                                             f"not an output of the mission plant "
-                                             f"({', '.join(outputs)})")
-        got = env.max_abs
-    if "pinned" not in _stated_keys(sb):
-        notes.append(f"a command at a limit for at most {env.pinned:g} s: the default, an "
-                     "ASSUMPTION (supervisor.mission.envelope.pinned)")
-    return got, tuple(notes)
-
-
-def _stated_keys(sb: SupervisorBuild) -> set[str]:
-    data = sb.config.source.data.get("supervisor", {})
-    try:
-        env = data["mission"]["envelope"]
-    except (KeyError, TypeError):
-        return set()
-    return set(env) if isinstance(env, dict) else set()
+    return stated_bounds(sb, outputs)
 
 
 @dataclass

@@ -100,12 +100,27 @@ def bounds(sb: SupervisorBuild, outputs: Sequence[str]
     ConfigError
         A stated bound names no output of the mission plant.
     """
+    if not applies(sb):
+        return (), (UNCHECKED,)
+    return stated_bounds(sb, outputs)
+
+
+def stated_bounds(sb: SupervisorBuild, outputs: Sequence[str]
+                  ) -> tuple[tuple[tuple[str, float], ...], tuple[str, ...]]:
+    """:func:`bounds` whatever the plant: the stated ones, else the defaults (noted).
+
+    The Monte Carlo of the mission always judges its lanes by them
+    (:func:`cdmgen.verify.envelope.bounds`).
+
+    Raises
+    ------
+    ConfigError
+        A stated bound names no output of the mission plant.
+    """
     sup = sb.config.supervisor
     assert sup is not None
     env = sup.mission.envelope
     notes: list[str] = []
-    if not applies(sb):
-        return (), (UNCHECKED,)
     if env.max_abs is None:
         got = tuple((s, DEFAULT_ATTITUDE) for s in ("phi", "theta") if s in outputs)
         if got:
@@ -231,5 +246,5 @@ def envelope_failures(fig: FlightFigures) -> list[str]:
     return out
 
 
-__all__ = ["POSE", "UNCHECKED", "FlightFigures", "Turn", "applies", "bounds", "envelope_failures",
-           "flight_figures"]
+__all__ = ["POSE", "UNCHECKED", "FlightFigures", "Turn", "applies", "bounds",
+           "envelope_failures", "flight_figures", "stated_bounds"]
