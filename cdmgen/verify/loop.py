@@ -210,6 +210,28 @@ class Trace:
 # are expected (the NaN policy meets the inf; verify's divergence check reads the non-finite
 # or huge plant state and fails the scenario), so numpy's RuntimeWarnings are silenced here
 @np.errstate(over="ignore", invalid="ignore")
+def _step_or_reset(ctl: Any, ir: ControllerIR, ref: Any, meas: list[float],
+                   hold_from: list[float] | None, codes: list[int], exact_ok: list[bool],
+                   jumps: list[float]) -> Any:
+    """One controller step; with ``hold_from`` (the last commands) a bumpless reset first.
+
+    A reset records its return code, whether an exact reset state exists (the reference
+    controller) and the command jump it leaves.
+    """
+    if hold_from is None:
+        return ctl.step(ref, meas)
+    hold = list(hold_from)
+    codes.append(ctl.reset(hold, ref, meas))
+    if isinstance(ctl, RefController):
+        exact_ok.append(all(
+            exact_reset_exists(float(ctl.ref.reset_rest(ctl.state, ref, meas, j)),
+                               hold[j], ir.dtype)
+            for j in range(ir.nu) if ir.commands[j].reset_state is not None))
+    cmd = ctl.step(ref, meas)
+    jumps.append(max(abs(cmd[j] - hold[j]) for j in range(ir.nu)))
+    return cmd
+
+
 def simulate(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequence[int],
              y_index: Sequence[int], t: float, delay: bool = False) -> Trace:
     """Run one closed loop.
@@ -279,18 +301,8 @@ def simulate(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequence[
                 meas[i] = v
         ref = refs[k]
         inputs.append((*ref, *meas))
-        if k in resets:
-            hold = list(last_cmd)
-            codes.append(ctl.reset(hold, ref, meas))
-            if isinstance(ctl, RefController):
-                exact_ok.append(all(
-                    exact_reset_exists(float(ctl.ref.reset_rest(ctl.state, ref, meas, j)),
-                                       hold[j], ir.dtype)
-                    for j in range(ir.nu) if ir.commands[j].reset_state is not None))
-            cmd = ctl.step(ref, meas)
-            jumps.append(max(abs(cmd[j] - hold[j]) for j in range(ir.nu)))
-        else:
-            cmd = ctl.step(ref, meas)
+        cmd = _step_or_reset(ctl, ir, ref, meas, last_cmd if k in resets else None, codes,
+                             exact_ok, jumps)
         snap = ctl.snapshot()
         status = snap[-1]
         sat += bool(status & 4)
@@ -354,18 +366,8 @@ def _simulate_env(ctl: Controller, ir: ControllerIR, sc: Scenario, u_index: Sequ
                 meas[i] = v
         ref = refs[k]
         inputs.append((*ref, *meas))
-        if k in resets:
-            hold = list(last_cmd)
-            codes.append(ctl.reset(hold, ref, meas))
-            if isinstance(ctl, RefController):
-                exact_ok.append(all(
-                    exact_reset_exists(float(ctl.ref.reset_rest(ctl.state, ref, meas, j)),
-                                       hold[j], ir.dtype)
-                    for j in range(ir.nu) if ir.commands[j].reset_state is not None))
-            cmd = ctl.step(ref, meas)
-            jumps.append(max(abs(cmd[j] - hold[j]) for j in range(ir.nu)))
-        else:
-            cmd = ctl.step(ref, meas)
+        cmd = _step_or_reset(ctl, ir, ref, meas, last_cmd if k in resets else None, codes,
+                             exact_ok, jumps)
         snap = ctl.snapshot()
         sat += bool(snap[-1] & 4)
         held += bool(snap[-1] & 3)
