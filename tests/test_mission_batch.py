@@ -417,15 +417,17 @@ def test_a_supervisor_with_a_reference_shaper_is_refused_never_flown_unchecked()
         cdmgen.mission_monte_carlo(sb.config, 3)
 
 
-def test_a_nonlinear_mission_is_refused_not_flown_on_the_linear_lanes() -> None:
-    """The lanes fly the conditions' linear plants: a mission on the 6-DOF plant is refused
-    (naming supervisor.mission), never Monte Carlo'd as a linear one."""
+def test_a_nonlinear_mission_on_a_plant_that_is_not_the_whole_r50_is_refused() -> None:
+    """The Monte Carlo flies a nonlinear mission on the 6-DOF R-50's lanes: on conditions that
+    are not the whole built-in R-50 it is refused, located at supervisor.mission.plant, never
+    Monte Carlo'd on the linear lanes instead."""
+    from cdmgen.report.mission_mc import mission_monte_carlo
+
     old = "  mission:\n"
     assert old in TEXT
     sb = build_supervisor(loads_config(TEXT.replace(old, old + "    plant: nonlinear\n"),
                                        CFG.name))
     with pytest.raises(ConfigError) as ei:
-        fly_batch(sb, None, FamilyLanes(plant_family(sb), 2))  # type: ignore[arg-type]
-    assert ei.value.key == "supervisor.mission"
-    assert "not the nonlinear 6-DOF" in str(ei.value)
-    assert "reference shaper" not in str(ei.value)
+        mission_monte_carlo(sb, 2, max_steps=10)
+    assert ei.value.key == "supervisor.mission.plant"
+    assert "whole 6-DOF R-50" in str(ei.value)

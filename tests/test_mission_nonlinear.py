@@ -355,3 +355,51 @@ def test_a_lane_of_the_6dof_plant_equals_its_single_run(short: SupervisorBuild,
                                       np.asarray(w)[:, 0].view(np.uint64)), (k, i)
     assert batch.finite()
     assert not np.array_equal(batch.pose()[:, 0], batch.pose()[:, 1])   # the streams differ
+
+
+def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild, flown: Any,
+                                                       mod: CModule) -> None:
+    """``c_runtime/sixdof_lanes.c`` (the batch mission's plant) is the numpy lanes' twin: with
+    per-lane parameter draws, the servos' rate limits, gusts, the omega x I omega terms and
+    lanes that are not a multiple of its chunk, every output, pose and servo state of every
+    lane equals the numpy path's bit for bit over 300 periods, driven hard (the flight's
+    commands scaled up to work the rate limits). Without the terms the C would differ: a
+    plant with one derivative moved differs (the comparison can fail)."""
+    from cdmgen.plant import sixdof
+    from cdmgen.verify.mission_env import mission_environment
+    from cdmgen.verify.mission_vehicle import SixDofPlant, sixdof_model
+
+    fam = plant_family(short)
+    env = mission_environment(short, fam)
+    base = sixdof_model(short)
+    n = 11
+    rng = np.random.default_rng(3)
+    p = dict(base.p)
+    for k in ("Mu", "Lv", "Yv", "Xu", "Nr", "tau_f"):
+        p[k] = float(p[k]) * (1.0 + 0.3 * rng.uniform(-1, 1, n))
+    t = short.ir.sample_time
+    u_idx = [fam.inputs.index(c) for c in short.ir.cmd_names]
+    for inertia in (None, (0.7, 1.9, 2.1)):
+        model = sixdof.SixDof(p=p, inertia=inertia)
+        a = SixDofPlant(model, fam.c, env, t, lanes=n, lane_seeds=range(n))
+        b = SixDofPlant(model, fam.c, env, t, lanes=n, lane_seeds=range(n), mod=mod)
+        assert b._c is not None and a._c is None
+        for k in range(300):
+            u = np.zeros((len(fam.inputs), n))
+            u[u_idx, :] = 4.0 * np.array(flown.cmd[k])[:, None] * rng.uniform(0.5, 1.5, n)
+            for got, want in ((b.output(), a.output()), (b.pose(), a.pose()),
+                              (np.array(b._sy), np.array(a._sy))):
+                assert np.array_equal(got.view(np.uint64), want.view(np.uint64)), k
+            a.advance(u)
+            b.advance(u)
+        assert a.finite() and b.finite()
+    moved = dict(p, Mu=p["Mu"] * (1 + 1e-12))
+    c = SixDofPlant(sixdof.SixDof(p=moved), fam.c, env, t, lanes=n, lane_seeds=range(n),
+                    mod=mod)
+    d = SixDofPlant(sixdof.SixDof(p=p), fam.c, env, t, lanes=n, lane_seeds=range(n), mod=mod)
+    for k in range(50):
+        u = np.zeros((len(fam.inputs), n))
+        u[u_idx, :] = np.array(flown.cmd[k])[:, None]
+        c.advance(u)
+        d.advance(u)
+    assert not np.array_equal(c.output(), d.output())

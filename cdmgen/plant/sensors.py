@@ -74,7 +74,8 @@ class SensorBank:
         self.q_on = self.quantum[:, 0] > 0
         self.noisy = bool(np.any(self.std != 0))
         self._rngs = [np.random.default_rng([int(seed), int(ls)]) for ls in lane_seeds]
-        self._chunk = np.zeros((CHUNK, k, self.lanes))
+        # lane-major: each lane's draw is one contiguous write (the same values as any layout)
+        self._chunk = np.zeros((self.lanes, CHUNK, k))
         self._at = CHUNK
         self._hist: Array | None = None      # (depth + 1, k, lanes) ring of true values
         self._k = 0
@@ -82,9 +83,9 @@ class SensorBank:
     def _noise(self) -> Array:
         if self._at == CHUNK:
             for i, rng in enumerate(self._rngs):
-                self._chunk[:, :, i] = rng.standard_normal((CHUNK, len(self.sensors)))
+                self._chunk[i] = rng.standard_normal((CHUNK, len(self.sensors)))
             self._at = 0
-        e = self._chunk[self._at]
+        e = self._chunk[:, self._at].T
         self._at += 1
         res: Array = e
         return res

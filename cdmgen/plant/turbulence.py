@@ -193,7 +193,9 @@ class GustField:
         self.x = np.empty((n, self.lanes))
         for i, rng in enumerate(self._rngs):
             self.x[:, i] = p0 @ rng.standard_normal(n)
-        self._chunk = np.zeros((chunk, n, self.lanes))
+        # lane-major, so that each lane's draw is one contiguous write (the values, and so
+        # the bits, are those of any layout)
+        self._chunk = np.zeros((self.lanes, chunk, n))
         self._size = chunk
         self._at = chunk
 
@@ -203,9 +205,9 @@ class GustField:
         if self._at == self._size:
             n = self.phi.shape[0]
             for i, rng in enumerate(self._rngs):
-                self._chunk[:, :, i] = rng.standard_normal((self._size, n))
+                self._chunk[i] = rng.standard_normal((self._size, n))
             self._at = 0
-        self.x = _rows(self.phi, self.x) + _rows(self.l, self._chunk[self._at])
+        self.x = _rows(self.phi, self.x) + _rows(self.l, self._chunk[:, self._at].T)
         self._at += 1
         return g
 

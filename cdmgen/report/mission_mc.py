@@ -1,14 +1,17 @@
 """The Monte Carlo of a supervisor's mission: N missions, the generated C in the loop.
 
 Each mission is one lane of a batch (:func:`cdmgen.verify.mission_batch.fly_batch`): the
-config's mission (speed profile, sensor failures) flown on its own perturbed vehicle, with
+config's mission (speed profile, turns, sensor failures) flown on its own perturbed vehicle, with
 the supervisor's generated C stepping every lane and the batch reference replaying every
 step, bit for bit. The perturbations are the report's (``report.perturbations`` /
 ``report.absolute``, default ``verify.perturbations``: :func:`cdmgen.report.perturb.plan`,
 seeded by ``report.seed``), drawn once per mission and applied to every flight condition's
 plant alike (the same vehicle at every speed); each lane's mission plant is then the
 conditions' perturbed plants interpolated in speed, with the config's servos, gusts and
-sensors (:func:`cdmgen.verify.mission_envlanes.mission_lanes`). Each lane also carries its
+sensors (:func:`cdmgen.verify.mission_envlanes.mission_lanes`). On the nonlinear mission
+plant (``supervisor.mission.plant: nonlinear``) each lane flies the 6-DOF R-50 with its
+drawn derivatives (:func:`cdmgen.verify.mission_vehicle.sixdof_lanes`: rigid-body nonlinear,
+linear aerodynamics about hover), the turns included. Each lane also carries its
 own seed (``report.seed * 1000003 + lane``): its noise and gust streams
 (``verify.sensors``, ``verify.turbulence``).
 
@@ -31,11 +34,13 @@ from numpy.typing import NDArray
 
 from ..build_supervisor import SupervisorBuild
 from ..verify.compile import CModule
-from ..verify.envelope import EnvelopeVerdict, bounds, judge
+from ..verify.envelope import EnvelopeVerdict, bounds, judge, turn_phases
 from ..verify.mission import load_supervisor
-from ..verify.mission_batch import MissionBatch, fly_batch, join, unsupported
+from ..verify.mission_batch import Heading, MissionBatch, Sensors, fly_batch, join, unsupported
 from ..verify.mission_envlanes import mission_lanes
+from ..verify.mission_lanes import LanePlant
 from ..verify.mission_plant import plant_family
+from ..verify.mission_vehicle import sixdof_lanes
 from .page import Section, Table, num
 from .perturb import Study, perturbed_values, plan, plants
 from .variants import Variant
@@ -73,6 +78,11 @@ class MissionMonteCarlo:
         [s].
     initial : int
         The initial mode (where a mission must end).
+    turns : tuple of (str, float)
+        The turning phases judged (name, commanded heading change [deg]): a plant with a
+        heading (the 6-DOF R-50) only.
+    heading_error : float
+        The bound on a turn's heading error [deg].
     """
 
     batch: MissionBatch
@@ -84,6 +94,8 @@ class MissionMonteCarlo:
     sample_time: float = 0.01
     initial: int = 0
     skipped: str = ""
+    turns: tuple[tuple[str, float], ...] = ()
+    heading_error: float = 0.0
 
     @property
     def run(self) -> bool:
@@ -174,6 +186,15 @@ class MissionMonteCarlo:
             w = int(np.argmax(longest))
             rows.append(("longest at a command limit [s]", f"{v.pinned:g}", str(w),
                          num(float(longest[w])), str(int(np.sum(longest > v.pinned + 1e-12)))))
+        for i, (name, cmd) in enumerate(self.turns):
+            if i >= fig.turn_deg.shape[0] or not fig.turn_deg.shape[1]:
+                break
+            off = np.abs(fig.turn_deg[i] - cmd)
+            w = int(np.nanargmax(off)) if np.any(np.isfinite(off)) else 0
+            rows.append((f"turn {name}: heading change [deg]",
+                         f"{cmd:g} +/- {self.heading_error:g}", str(w),
+                         num(float(fig.turn_deg[i, w])),
+                         str(int(np.sum(~(off <= self.heading_error))))))
         err = fig.end_speed_error
         w = int(np.nanargmax(err)) if err.size and np.any(np.isfinite(err)) else 0
         rows.append(("final speed error", f"{v.end_speed:.3g}", str(w),
@@ -279,6 +300,7 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
     values = perturbed_values(variants[0], study, draws) if study.perturbations else {}
     seeds = np.array([sb.config.report.seed * 1_000_003 + lane for lane in range(n)],
                      dtype=np.int64)
+    nonlinear = sup.mission.plant == "nonlinear"
     with tempfile.TemporaryDirectory(prefix="cdmgen-mission-mc-") as tmp:
         if mod is None:
             mod, _where = load_supervisor(sb, None, Path(tmp))
@@ -287,16 +309,26 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
         batches = []
         for lo in range(0, n, CHUNK):
             hi = min(n, lo + CHUNK)
-            a, b = _plants(variants, study, draws[lo:hi])
-            plant, sensors = mission_lanes(sb, fam, hi - lo, a, b,
-                                           [int(x) for x in seeds[lo:hi]], mod)
+            lane_seeds = [int(x) for x in seeds[lo:hi]]
+            if nonlinear:
+                six = sixdof_lanes(sb, fam, hi - lo, {k: v[lo:hi] for k, v in values.items()},
+                                   lane_seeds, mod)
+                plant: LanePlant = six
+                sensors: Sensors | None = six.measure
+                heading: Heading | None = six.heading
+            else:
+                a, b = _plants(variants, study, draws[lo:hi])
+                plant, sensors = mission_lanes(sb, fam, hi - lo, a, b, lane_seeds, mod)
+                heading = None
             batches.append(fly_batch(sb, mod, plant, envelope_outputs=[s for s, _b in lim],
-                                     max_steps=max_steps, sensors=sensors,
+                                     max_steps=max_steps, sensors=sensors, heading=heading,
                                      on_progress=on_progress))
         mb = join(batches) if batches else _empty(sb, [s for s, _b in lim])
     verdict = judge(sb, mb, outputs)
     return MissionMonteCarlo(mb, verdict, study, values, seeds,
-                             sup.mission.envelope.required, sb.ir.sample_time, sb.ir.initial)
+                             sup.mission.envelope.required, sb.ir.sample_time, sb.ir.initial,
+                             turns=tuple(turn_phases(sb)) if nonlinear else (),
+                             heading_error=sup.mission.envelope.heading_error)
 
 
 def _empty(sb: SupervisorBuild, rows: list[str]) -> MissionBatch:

@@ -8,7 +8,9 @@ EnvelopeSpec`, ``supervisor.mission.envelope``):
    30 deg where the plant has them: ArduPilot's default ANGLE_MAX, an assumption);
 3. no command sits at one of its limits for longer than ``pinned`` (default 1 s, an
    assumption);
-4. it ends in the supervisor's initial mode, within ``end_speed_share`` (default 5 %, as
+4. on a plant with a heading (the 6-DOF R-50), every turning phase's heading change is
+   within ``heading_error`` deg of its ``turn`` (as ``cdmgen verify``);
+5. it ends in the supervisor's initial mode, within ``end_speed_share`` (default 5 %, as
    ``cdmgen verify``) of the cruise speed from its final speed reference.
 
 Each lane's *usage* is the largest of its figures over their bounds (``|theta|`` over its
@@ -29,6 +31,7 @@ from ..config.supervisor import EnvelopeSpec
 from ..errors import ConfigError
 from .mission_batch import MissionBatch
 from .mission_checks import stated_bounds
+from .mission_plant import phases
 
 Array = NDArray[np.float64]
 
@@ -98,6 +101,15 @@ class EnvelopeVerdict:
         return int(np.argmax(self.usage)) if self.usage.size else -1
 
 
+def turn_phases(sb: SupervisorBuild) -> list[tuple[str, float]]:
+    """The mission's turning phases in flight order: (name, commanded heading change [deg])."""
+    sup = sb.config.supervisor
+    assert sup is not None
+    by_name = {p.name: p for p in sup.mission.phases}
+    return [(ph.name, float(t)) for ph in phases(sup.mission)
+            if (t := by_name[ph.name].turn) is not None]
+
+
 def judge(sb: SupervisorBuild, mb: MissionBatch, outputs: tuple[str, ...],
           env: EnvelopeSpec | None = None) -> EnvelopeVerdict:
     """The envelope's verdict on every lane of a batch of missions.
@@ -162,6 +174,18 @@ def judge(sb: SupervisorBuild, mb: MissionBatch, outputs: tuple[str, ...],
             reasons[lane].append(f"command {sb.ir.cmd_names[which[lane]]} sat at a limit for "
                                  f"{longest[lane]:.3g} s (bound {env.pinned:g} s)")
         consider(longest / env.pinned, "pinned at a limit [s]", longest, env.pinned)
+    turning = turn_phases(sb)
+    if fig.turn_deg.shape[0]:
+        if len(turning) != fig.turn_deg.shape[0]:
+            raise ValueError("the batch measured another mission's turns")
+        for i, (name, cmd) in enumerate(turning):
+            err = np.abs(fig.turn_deg[i] - cmd)
+            for lane in np.flatnonzero(~(err <= env.heading_error)):
+                reasons[lane].append(f"the turn of phase {name} changed the heading by "
+                                     f"{fig.turn_deg[i, lane]:.3g} deg, not {cmd:g} deg "
+                                     f"(within {env.heading_error:g})")
+            consider(np.where(np.isfinite(err), err / env.heading_error, np.inf),
+                     f"turn {name} heading error [deg]", err, env.heading_error)
     wrong = fig.end_mode != sb.ir.initial
     for lane in np.flatnonzero(wrong):
         em = int(fig.end_mode[lane])

@@ -38,7 +38,7 @@ from ..codegen.supervisor_ir import STATUS_SWITCHED
 from ..errors import ConfigError
 from .compile import CModule
 from .mission_lanes import LanePlant
-from .mission_plant import SPEED, failure_windows, speed_reference
+from .mission_plant import SPEED, failure_windows, phases, references, speed_reference
 from .sup_lanes import SupChecker, SupervisorLanes, SupRecords, replay, to_batch
 
 Array = NDArray[np.float64]
@@ -48,6 +48,8 @@ Lanes = NDArray[Any]
 Tamper = Callable[[int, SupRecords, int], None]
 #: Sensor models: ``sensors(k, y)`` -> the measured values (ny, N) from the true ones.
 Sensors = Callable[[int, Array], Array]
+#: A plant's heading now: ``heading()`` -> (N,) psi [rad] (read after ``output()``).
+Heading = Callable[[], Array]
 
 
 @dataclass
@@ -70,6 +72,11 @@ class LaneFigures:
         (N,) int: the mode after the last step.
     end_speed_error : ndarray
         (N,) ``|u - u_ref|`` at the last step (the speed read at its start).
+    turn_deg : ndarray
+        (turns, N): per turning phase of the mission, the heading change each lane flew
+        over it [deg] (its unwrapped heading at the phase's end minus at its start, as
+        :func:`cdmgen.verify.mission_checks.flight_figures` measures it); (0, N) on a plant
+        without a heading.
     """
 
     max_abs: dict[str, Array]
@@ -79,6 +86,7 @@ class LaneFigures:
     switches: NDArray[np.int64]
     end_mode: NDArray[np.int64]
     end_speed_error: Array
+    turn_deg: Array = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 @dataclass
@@ -196,6 +204,48 @@ def _pinned(cmd: Lanes, lo: Lanes, hi: Lanes, run: NDArray[np.int64],
     return out
 
 
+class _Turns:
+    """Each lane's unwrapped heading at the start and end of every turning phase.
+
+    The heading is unwrapped step by step as :func:`numpy.unwrap` unwraps a flight's (a
+    step of at least pi is taken modulo 2 pi), and read at the steps
+    :func:`cdmgen.verify.mission_checks.flight_figures` reads (clamped to the last step).
+    """
+
+    def __init__(self, sb: SupervisorBuild, n_steps: int, n: int) -> None:
+        sup = sb.config.supervisor
+        assert sup is not None
+        t = sb.ir.sample_time
+        by_name = {p.name: p for p in sup.mission.phases}
+        self.k = [(min(round(ph.start / t), n_steps - 1), min(round(ph.end / t), n_steps - 1))
+                  for ph in phases(sup.mission) if by_name[ph.name].turn is not None]
+        self.at = np.zeros((len(self.k), 2, n))
+        self.last: Array | None = None
+        self.corr = np.zeros(n)
+
+    def observe(self, k: int, psi: Array) -> None:
+        """Step ``k``'s heading (N,) [rad]."""
+        psi = np.asarray(psi, dtype=float)
+        if self.last is not None:
+            dd = psi - self.last
+            big = np.abs(dd) >= np.pi
+            if big.any():
+                mod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
+                mod = np.where((mod == -np.pi) & (dd > 0), np.pi, mod)
+                self.corr = self.corr + np.where(big, mod - dd, 0.0)
+        self.last = psi
+        for i, (k0, k1) in enumerate(self.k):
+            if k == k0:
+                self.at[i, 0] = psi + self.corr
+            if k == k1:
+                self.at[i, 1] = psi + self.corr
+
+    def flown(self) -> Array:
+        """(turns, N) heading change over each turning phase [deg]."""
+        out: Array = np.degrees(self.at[:, 1] - self.at[:, 0])
+        return out
+
+
 def mission_signals(sb: SupervisorBuild, plant: LanePlant
                     ) -> tuple[list[int], list[int], int]:
     """Plant rows of the supervisor's measurements, plant inputs of its commands, speed ref."""
@@ -219,10 +269,10 @@ def unsupported(sb: SupervisorBuild) -> str:
     Refused, never flown unchecked or flown as another mission:
 
     - a mode's reference shaper (``codegen.reference_shaper``): the supervisor's batch
-      reference does not yet replay its hand-over at a switch and its recorded state;
-    - the nonlinear 6-DOF mission plant (``supervisor.mission.plant: nonlinear``): the lanes
-      fly the conditions' linear plants only;
-    - a turn (``supervisor.mission.phases[].turn``): the lanes fly the speed reference only.
+      reference does not yet replay its hand-over at a switch and its recorded state.
+
+    The nonlinear 6-DOF plant and the turns are flown (the caller gives the lanes of the
+    mission plant, :func:`cdmgen.verify.mission_vehicle.sixdof_lanes`).
     """
     sup = sb.config.supervisor
     assert sup is not None
@@ -231,12 +281,6 @@ def unsupported(sb: SupervisorBuild) -> str:
     if shaped:
         why.append("it does not replay the reference shaper (codegen.reference_shaper: "
                    f"modes {', '.join(shaped)})")
-    if sup.mission.plant == "nonlinear":
-        why.append("its lanes fly the conditions' linear plants, not the nonlinear 6-DOF "
-                   "R-50 (supervisor.mission.plant: nonlinear)")
-    if sup.mission.turns:
-        why.append("its lanes fly the speed reference only, not a turn's yaw-rate reference "
-                   "(supervisor.mission.phases[].turn)")
     if not why:
         return ""
     return ("the batch path cannot fly this mission yet: " + "; ".join(why)
@@ -248,7 +292,8 @@ def unsupported(sb: SupervisorBuild) -> str:
 def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
               envelope_outputs: Sequence[str] = (), reference: bool = True,
               record: Sequence[int] = (), max_steps: int | None = None,
-              sensors: Sensors | None = None, tamper: Tamper | None = None,
+              sensors: Sensors | None = None, heading: Heading | None = None,
+              tamper: Tamper | None = None,
               on_progress: Callable[[int], None] | None = None) -> MissionBatch:
     """Fly the config's mission on every lane of ``plant`` with the supervisor's C.
 
@@ -270,6 +315,10 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
         Fly only the mission's first steps.
     sensors : callable, optional
         ``sensors(k, y)``: the measured values (ny, N) of the true ones at step ``k``.
+    heading : callable, optional
+        ``heading()``: the plant's heading psi (N,) [rad] at the step (after its
+        ``output()``): each turning phase's flown heading change is measured
+        (``LaneFigures.turn_deg``). None: a plant without a heading.
     tamper : callable, optional
         For tests: called after the C flew each block, before its replay.
     on_progress : callable, optional
@@ -292,11 +341,14 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     n_steps = round(m.duration / t) if max_steps is None else min(max_steps,
                                                                   round(m.duration / t))
     n = plant.lanes
-    y_idx, u_idx, i_ref = mission_signals(sb, plant)
+    y_idx, u_idx, _i_ref = mission_signals(sb, plant)
     windows = [(ir.meas_names.index(sig), k0, k1) for sig, k0, k1 in failure_windows(m, t)]
     tt: Any = np.arange(n_steps) * t
     uref = speed_reference(m, tt)
+    # every scheduled reference (the speed's, a turn's yaw rate); the others stay 0
     f: Any = np.float32 if ir.dtype == "float32" else np.float64
+    sched = [(i, vals.astype(f)) for i, vals in references(m, ir.ref_names, tt,
+                                                            sb.config.source.name)]
     nr, nu = ir.nr, ir.nu
     rows = {s: plant.outputs.index(s) for s in envelope_outputs}
     i_speed = plant.outputs.index(SPEED)
@@ -340,6 +392,7 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     delay = sb.config.discretization.computation_delay
     before: SupBatchState | None = ref.init(n) if ref is not None else None
     last_y = np.zeros((len(plant.outputs), n))
+    turns = _Turns(sb, n_steps, n)
     block = 0
     k = 0
     for r_ in recs:
@@ -363,8 +416,11 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
                 if sensors is not None:
                     ym = sensors(kk, ym)
                 v = rec.v[i]
-                v[i_ref] = f(uref[kk])
+                for j, vals in sched:
+                    v[j] = vals[kk]
                 v[nr:] = ym
+                if heading is not None:
+                    turns.observe(kk, heading())
                 for j, k0, k1 in windows:
                     if k0 <= kk < k1:
                         v[nr + j] = np.nan
@@ -420,7 +476,8 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     end_err = np.abs(last_y[i_speed] - uref[n_steps - 1]) if n_steps else np.zeros(n)
     figs = LaneFigures({s: maxabs[i] for i, s in enumerate(rows)}, pinned, bad_cmd,
                        diverged, switches, end_mode,
-                       np.asarray(end_err, dtype=float))
+                       np.asarray(end_err, dtype=float),
+                       turns.flown() if heading is not None else np.zeros((0, n)))
     return MissionBatch(n, n_steps, ref is not None, check.first, check.what, check.detail,
                         figs, timing, plant.description, recorded,
                         ref.seen.copy() if ref is not None else np.zeros((ir.nt, 2), bool))
@@ -443,7 +500,8 @@ def join(batches: Sequence[MissionBatch]) -> MissionBatch:
     figs = LaneFigures({s: cat([x.max_abs[s] for x in f]) for s in f[0].max_abs},
                        cat([x.pinned_steps for x in f]), cat([x.nonfinite_cmd for x in f]),
                        cat([x.diverged for x in f]), cat([x.switches for x in f]),
-                       cat([x.end_mode for x in f]), cat([x.end_speed_error for x in f]))
+                       cat([x.end_mode for x in f]), cat([x.end_speed_error for x in f]),
+                       cat([x.turn_deg for x in f]))
     tm = Timing()
     for b in batches:
         for k in ("wall", "c", "plant", "replay", "replay_wait", "cpu_flight", "cpu_replay"):

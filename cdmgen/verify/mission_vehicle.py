@@ -167,12 +167,18 @@ class SixDofPlant:
         Number of runs (1: Python floats).
     lane_seeds : sequence of int, optional
         Each lane's noise and gust stream (default ``0, 1, ...``).
+    mod : CModule, optional
+        A compiled verification module: over several lanes, :meth:`advance` and the
+        attitude of :meth:`output` run its ``name_sixdof_period`` / ``name_sixdof_attitude``
+        (``c_runtime/sixdof_lanes.c``), the compiled twin of the numpy lanes (the same
+        bits, far faster); None: numpy.
     """
 
     nonlinear = True
 
     def __init__(self, model: sixdof.SixDof, c: Array, env: LoopEnvironment | None,
-                 t: float, lanes: int = 1, lane_seeds: Sequence[int] | None = None) -> None:
+                 t: float, lanes: int = 1, lane_seeds: Sequence[int] | None = None,
+                 mod: CModule | None = None) -> None:
         self.model = model
         self.lanes = lanes
         self.t = t
@@ -185,6 +191,8 @@ class SixDofPlant:
             return 0.0 if self._one else np.zeros(lanes)
 
         self.x = [zero() for _ in sixdof.STATES]
+        #: the heading psi [rad] of the last :meth:`output` (float, or (lanes,))
+        self.psi: Any = zero()
         self.x[sixdof.IX["q0"]] = 1.0 if self._one else np.ones(lanes)
         servos = env.servos if env is not None else ()
         self._servo_in = [j for j, _s in servos]
@@ -200,6 +208,7 @@ class SixDofPlant:
             else SensorBank(env.sensors, env.seed, seeds)
         self.gusts = None if env is None or env.turbulence is None else GustField(
             env.turbulence, t, env.gust_seed, seeds)
+        self._c = None if mod is None or self._one else _Compiled(self, mod)
         self.description = (
             f"nonlinear 6-DOF R-50 ({sixdof.LABEL}; quaternion attitude, NED position; "
             f"RK4, {RK4_SUBSTEPS} sub-steps per {t:g} s period"
@@ -209,7 +218,10 @@ class SixDofPlant:
 
     def _x13(self) -> list[Any]:
         x = self.x
-        phi, theta, _psi = sixdof.attitude(x[3], x[4], x[5], x[6])
+        if self._c is not None:
+            phi, theta, self.psi = self._c.attitude()
+        else:
+            phi, theta, self.psi = sixdof.attitude(x[3], x[4], x[5], x[6])
         ix = sixdof.IX
         out = []
         for k in r50.STATES_13:
@@ -260,9 +272,13 @@ class SixDofPlant:
         """One period with the plant inputs ``u`` (4, lanes) held (servos, gusts, RK4)."""
         cmd: list[Any] = [float(v) for v in u[:, 0]] if self._one else [u[j] for j in range(4)]
         wind: list[Any] | None = None
+        g: Array | None = None
         if self.gusts is not None:
             g = self.gusts.step()
             wind = [float(v) for v in g[:, 0]] if self._one else [g[i] for i in range(3)]
+        if self._c is not None:
+            self._c.period(u, g)
+            return
         with np.errstate(all="ignore"):
             samples = self._servo_samples(cmd)
             self.x = sixdof.integrate(self.model, self.x, samples, self.t / RK4_SUBSTEPS, wind)
@@ -279,6 +295,172 @@ class SixDofPlant:
         phi, theta, psi = sixdof.attitude(x[3], x[4], x[5], x[6])
         return np.array([np.broadcast_to(np.asarray(v, dtype=float), (self.lanes,))
                          for v in (x[0], x[1], x[2], phi, theta, psi)])
+
+
+#: the parameter rows of ``name_sixdof_period`` (the enum of ``c_runtime/sixdof_lanes.c``)
+SIXDOF_PARAMETERS = (
+    "g", "Lu", "Lv", "Lb", "Lw", "Mu", "Mv", "Ma", "Mw", "Mcol", "Nv", "Np", "Nw", "Nr",
+    "Nrfb", "Nped", "Ncol", "tau_f", "tau_s", "Xu", "Xa", "Yv", "Yb", "Yped", "Za", "Zb", "Zw",
+    "Zr", "Zcol", "Ab", "Ac", "Alat", "Alon", "Ba", "Bd", "Blat", "Blon", "Clon", "Dlat", "Kr",
+    "Krfb")
+
+
+class _Compiled:
+    """The compiled lanes of a :class:`SixDofPlant` (``c_runtime/sixdof_lanes.c``).
+
+    The plant's state, servo outputs and servo rates become rows of contiguous
+    ``(rows, lanes)`` arrays that the C steps in place (the plant's lists hold views of
+    them, so :meth:`SixDofPlant.output`, :meth:`~SixDofPlant.finite` and
+    :meth:`~SixDofPlant.pose` read them as before).
+    """
+
+    def __init__(self, plant: SixDofPlant, mod: CModule) -> None:
+        n = plant.lanes
+        P = plant.model.p
+        missing = [k for k in SIXDOF_PARAMETERS if k not in P]
+        if missing:
+            raise ValueError(f"the 6-DOF parameters lack {', '.join(missing)}")
+        self.n = n
+        self.par = np.ascontiguousarray(
+            np.array([np.broadcast_to(np.asarray(P[k], dtype=float), (n,))
+                      for k in SIXDOF_PARAMETERS]))
+        self.X = np.ascontiguousarray(np.array([np.broadcast_to(v, (n,)) for v in plant.x]))
+        plant.x = list(self.X)
+        ns = len(plant._servo)
+        self.ns = ns
+        self.sy = np.zeros((max(ns, 1), n))
+        self.sv = np.zeros((max(ns, 1), n))
+        plant._sy = list(self.sy[:ns])
+        plant._sv = list(self.sv[:ns])
+        self.coef = np.ascontiguousarray(np.array(plant._servo, dtype=float).reshape(-1)) \
+            if ns else np.zeros(7)
+        self.servo_in = np.array(plant._servo_in or [0], dtype=np.intc)
+        inertia = plant.model.inertia
+        self.gyro = None if inertia is None else np.array(
+            [(inertia[2] - inertia[1]) / inertia[0], (inertia[0] - inertia[2]) / inertia[1],
+             (inertia[1] - inertia[0]) / inertia[2]])
+        self.h_servo = float(plant._sh)
+        self.h_rk = plant.t / RK4_SUBSTEPS
+        self.angles = np.zeros((3, n))
+        self.ffi = mod.ffi
+        self._period = mod.func("sixdof_period")
+        self._attitude = mod.func("sixdof_attitude")
+
+    def _p(self, a: NDArray[Any] | None, ctype: str = "double[]", writable: bool = False
+           ) -> Any:
+        if a is None:
+            return self.ffi.NULL
+        assert a.flags.c_contiguous
+        return self.ffi.from_buffer(ctype, a, require_writable=writable)
+
+    def period(self, u: Array, wind: Array | None) -> None:
+        """One controller period of every lane: ``u`` (4, N) held, ``wind`` (3, N) or None."""
+        cmd = np.ascontiguousarray(u, dtype=float)
+        w = None if wind is None else np.ascontiguousarray(wind, dtype=float)
+        self._period(self.n, self._p(self.par), self._p(self.gyro), SERVO_SUBSTEPS,
+                     RK4_SUBSTEPS, self.h_rk, self.ns, self._p(self.servo_in, "int[]"),
+                     self._p(self.coef), self.h_servo, self._p(self.sy, writable=True),
+                     self._p(self.sv, writable=True), self._p(cmd), self._p(w),
+                     self._p(self.X, writable=True))
+
+    def attitude(self) -> tuple[Array, Array, Array]:
+        """``(phi, theta, psi)`` of every lane [rad] (new arrays)."""
+        a = self.angles
+        self._attitude(self.n, self._p(self.X), self._p(a[0], writable=True),
+                       self._p(a[1], writable=True), self._p(a[2], writable=True))
+        return a[0].copy(), a[1].copy(), a[2].copy()
+
+
+class SixDofLanes:
+    """N lanes of the 6-DOF mission plant, as the batch mission steps them (a ``LanePlant``).
+
+    Each lane is a :class:`SixDofPlant` flight (the same operations on ``(lanes,)`` arrays):
+    with the nominal parameters and lane seed 0, lane 0 is ``cdmgen verify``'s flight.
+
+    Parameters
+    ----------
+    plant : SixDofPlant
+        The plant over N lanes.
+    family : PlantFamily
+        The conditions' family (the output and input names).
+    """
+
+    def __init__(self, plant: SixDofPlant, family: PlantFamily) -> None:
+        self.plant = plant
+        self.states: tuple[str, ...] = sixdof.STATES
+        self.inputs = tuple(family.inputs)
+        self.outputs = tuple(family.outputs)
+        self.lanes = plant.lanes
+
+    @property
+    def description(self) -> str:
+        """The plant's line."""
+        return self.plant.description
+
+    def output(self) -> Array:
+        """The true outputs (p, N)."""
+        return self.plant.output()
+
+    def advance(self, u: Array) -> None:
+        """One period with the plant inputs ``u`` (4, N) held."""
+        self.plant.advance(u)
+
+    def finite(self) -> NDArray[np.bool_]:
+        """(N,): the lanes whose state is finite."""
+        ok = np.ones(self.lanes, dtype=bool)
+        for v in self.plant.x:
+            ok &= np.isfinite(v)
+        return ok
+
+    def heading(self) -> Array:
+        """(N,) the heading psi [rad] at the last :meth:`output`."""
+        return np.broadcast_to(np.asarray(self.plant.psi, dtype=float), (self.lanes,))
+
+    def measure(self, _k: int, ym: Array) -> Array:
+        """The sensors' readings (ny, N) of the measured rows (ideal: ``ym``)."""
+        out = self.plant.measure(ym)
+        return ym if out is None else out
+
+
+def sixdof_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,
+                 values: dict[str, Array] | None = None,
+                 lane_seeds: Sequence[int] | None = None,
+                 mod: CModule | None = None) -> SixDofLanes:
+    """N lanes of the config's 6-DOF mission plant (servos, sensors, gusts) with per-lane draws.
+
+    Parameters
+    ----------
+    sb : SupervisorBuild
+        The supervisor (its conditions' R-50 and ``verify.actuators`` ...).
+    family : PlantFamily
+        Its mission plant family.
+    lanes : int
+        Number of lanes.
+    values : dict, optional
+        Parameter name -> (N,) its value per lane (the Monte Carlo's draws); the others
+        nominal.
+    lane_seeds : sequence of int, optional
+        Each lane's noise and gust stream (default ``0 .. N-1``).
+    mod : CModule, optional
+        The compiled twin of the lanes (:class:`SixDofPlant`'s ``mod``; the same bits).
+
+    Raises
+    ------
+    ConfigError
+        As :func:`sixdof_model`; a drawn parameter the 6-DOF model does not have.
+    """
+    model = sixdof_model(sb)
+    if values:
+        p = dict(model.p)
+        for k, v in values.items():
+            if k not in p:
+                raise ConfigError(f"the 6-DOF R-50 has no parameter {k!r} to perturb",
+                                  key="report.perturbations", source=sb.config.source.name)
+            p[k] = np.ascontiguousarray(v, dtype=float)
+        model = sixdof.SixDof(p=p, inertia=model.inertia)
+    env = mission_environment(sb, family)
+    return SixDofLanes(SixDofPlant(model, family.c, env, sb.ir.sample_time, lanes,
+                                   lane_seeds, mod), family)
 
 
 def sixdof_model(sb: SupervisorBuild) -> sixdof.SixDof:
@@ -345,4 +527,4 @@ def flight_plant(sb: SupervisorBuild, family: PlantFamily, y_idx: list[int],
 
 
 __all__ = ["PLANTS", "RK4_SUBSTEPS", "SERVO_SUBSTEPS", "FlightPlant", "LinearPlant",
-           "SixDofPlant", "flight_plant", "sixdof_model"]
+           "SixDofLanes", "SixDofPlant", "flight_plant", "sixdof_lanes", "sixdof_model"]
