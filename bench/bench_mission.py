@@ -18,9 +18,6 @@ missions of 10,000 steps in under a minute. The load of the machine is printed w
 figure (``uptime``'s). Not a test:
 
     .venv/bin/python bench/bench_mission.py [-n 1000] [--steps 10000] [--config FILE] [--ideal]
-
-The batch path does not replay a reference shaper yet: a config's ``reference_shaper: auto``
-line is left out (said so in the output).
 """
 
 from __future__ import annotations
@@ -42,8 +39,6 @@ from cdmgen.verify.mission_envlanes import mission_lanes
 from cdmgen.verify.mission_plant import plant_family
 
 ROOT = Path(__file__).resolve().parent.parent
-unsupported_note = ("the Monte Carlo's batch path does not replay it yet; its C without "
-                    "the shaper is benchmarked")
 
 
 def _load() -> str:
@@ -68,10 +63,6 @@ def main() -> None:
                          "(ideal servos and sensors, calm air; the same C)")
     args = ap.parse_args()
     text = Path(args.config).read_text()
-    shaper = "  reference_shaper: auto\n"
-    if shaper in text:   # the batch path does not replay the reference shaper yet
-        print(f"(the config's codegen.reference_shaper is left out: {unsupported_note})")
-        text = text.replace(shaper, "")
     cfg = loads_config(text, args.config)
     if args.ideal:
         cfg = dataclasses.replace(cfg, verify=dataclasses.replace(

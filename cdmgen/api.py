@@ -676,8 +676,8 @@ def mission_monte_carlo(config: Any, missions: int | None = None, *,
     Raises
     ------
     ConfigError
-        Not a supervisor configuration, or an invalid one; a supervisor whose modes have a
-        reference shaper (the batch path does not replay it yet).
+        Not a supervisor configuration, or an invalid one; a mission the batch path cannot
+        fly yet (:func:`cdmgen.verify.mission_batch.unsupported`).
     """
     from .build_supervisor import build_supervisor
     from .report.mission_mc import mission_monte_carlo as run
@@ -700,6 +700,6 @@ def mission_monte_carlo(config: Any, missions: int | None = None, *,
         sb = build_supervisor(cfg)
     out = run(sb, missions, max_steps=max_steps)
     if out.skipped:
-        raise ConfigError(out.skipped, key="codegen.reference_shaper",
+        raise ConfigError(out.skipped, key="supervisor.mission",
                           source=sb.config.source.name)
     return out

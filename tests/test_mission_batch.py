@@ -392,10 +392,11 @@ def test_the_monte_carlo_with_sensors_and_gusts_is_deterministic(work: str) -> N
     assert len(set(err.tolist())) == 4
 
 
-def test_a_supervisor_with_a_reference_shaper_is_refused_never_flown_unchecked() -> None:
-    """The batch reference does not replay the reference shaper yet: fly_batch refuses such
-    a supervisor naming codegen.reference_shaper; the report's Monte Carlo says NOT RUN (and
-    fails with a required share); cdmgen.mission_monte_carlo raises the same error."""
+def test_a_supervisor_with_a_reference_shaper_is_flown_and_replayed() -> None:
+    """The batch reference replays the reference shaper (its hand-over at a switch and its
+    recorded state: tests/test_supervisor_batch_shaped.py): fly_batch accepts a supervisor
+    naming codegen.reference_shaper, and its Monte Carlo is run (not NOT RUN), bit-exact,
+    through the report and through cdmgen.mission_monte_carlo."""
     import cdmgen
     from cdmgen.report.mission_mc import mission_monte_carlo
 
@@ -404,17 +405,12 @@ def test_a_supervisor_with_a_reference_shaper_is_refused_never_flown_unchecked()
     text = TEXT.replace(old, old + "  reference_shaper: auto\n")
     sb = build_supervisor(loads_config(text, CFG.name))
     assert sb.ir.shaped_modes
-    with pytest.raises(ConfigError) as ei:
-        fly_batch(sb, None, FamilyLanes(plant_family(sb), 2))  # type: ignore[arg-type]
-    assert ei.value.key == "codegen.reference_shaper"
-    assert "does not replay the reference shaper" in str(ei.value)
-    mc = mission_monte_carlo(sb, 3)
-    assert not mc.run and mc.missions == 0
-    assert mc.verdict_line().startswith("Monte Carlo of the mission: NOT RUN: the batch path")
-    assert mc.passed            # not run, and no share required: named, not failed
-    assert not dataclasses.replace(mc, required=0.5).passed
-    with pytest.raises(ConfigError, match="reference shaper"):
-        cdmgen.mission_monte_carlo(sb.config, 3)
+    mc = mission_monte_carlo(sb, 3, max_steps=300)
+    assert mc.run and mc.missions == 3 and not mc.skipped
+    assert mc.batch.bit_exact and mc.batch.steps == 300
+    assert "NOT RUN" not in mc.verdict_line()
+    api = cdmgen.mission_monte_carlo(sb.config, 2, max_steps=200)
+    assert api.run and api.batch.bit_exact
 
 
 def test_a_nonlinear_mission_is_refused_not_flown_on_the_linear_lanes() -> None:

@@ -163,15 +163,31 @@ class BatchReference:
                 new[ns + k] = m
         return out, new
 
-    def rest_inputs(self, v: Lanes) -> tuple[Lanes, Lanes]:
-        """The inputs ``name_reset`` computes with, and its start's shaper rows.
+    def rest_start(self, v: Lanes) -> Lanes:
+        """The shaper rows ``name_reset`` starts from: at rest at each (clamped) reference.
 
-        The shaper starts at rest at each (clamped) reference.
+        (2 ns, N), target type: ``sy`` (the targets), then ``sd`` (zero); as the scalar
+        :meth:`Reference.rest_start`.
         """
         ns = len(self._shp)
         start = np.zeros((2 * ns, v.shape[1]), dtype=self.dtype)
         for k, (i, *_rest) in enumerate(self._shp):
             start[k] = self._target(k, v[i])
+        return start
+
+    def rest_inputs(self, v: Lanes, start: Lanes | None = None) -> tuple[Lanes, Lanes]:
+        """The inputs ``name_reset`` computes with, and its start's shaper rows.
+
+        ``start``: the shaper rows (2 ns, N) to start from (a hand-over); None: at rest at
+        each (clamped) reference (:meth:`rest_start`).
+        """
+        if start is None:
+            start = self.rest_start(v)
+        else:
+            start = np.array(start, dtype=self.dtype, copy=True)
+            if start.shape != (2 * len(self._shp), v.shape[1]):
+                raise ValueError(f"shaper start {start.shape}, expected "
+                                 f"{(2 * len(self._shp), v.shape[1])}")
         shaped, _new = self._shape(start, v)
         return shaped, start
 
@@ -329,9 +345,14 @@ class BatchReference:
         return us.copy()
 
     # ------------------------------------------------------------------ reset
-    def reset(self, s: BatchState, hold: Lanes, v: Lanes, lanes: NDArray[np.bool_]
-              ) -> NDArray[np.int32]:
+    def reset(self, s: BatchState, hold: Lanes, v: Lanes, lanes: NDArray[np.bool_],
+              start: Lanes | None = None) -> NDArray[np.int32]:
         """``name_reset`` on the selected lanes (bumpless: the next step outputs ``hold``).
+
+        With a shaper and ``start``, the reset of a hand-over (the scalar
+        :meth:`Reference.reset_at`): the shaper starts from those rows and the state is set
+        for the shaped references the next step computes from them; else it restarts at
+        rest at each (clamped) reference.
 
         Parameters
         ----------
@@ -343,6 +364,9 @@ class BatchReference:
             Inputs ``[ref; meas]``, (nv, N), target type.
         lanes : ndarray of bool
             (N,): the lanes to reset.
+        start : ndarray, optional
+            (2 ns, N), target type: the shaper's ``sy`` rows then its ``sd`` rows to start
+            from (ignored without a shaper).
 
         Returns
         -------
@@ -357,9 +381,10 @@ class BatchReference:
                 ok &= self.finite(hold[j])
             for i in ir.checked_inputs:
                 ok &= self.finite(v[i])
-            start = None
             if self._shp:
-                v, start = self.rest_inputs(v)
+                v, start = self.rest_inputs(v, start)
+            else:
+                start = None
             x = [np.zeros(n, dtype=self.dtype) for _ in range(ir.nx)]
             for i, st in enumerate(self._steady):
                 if st:

@@ -5,7 +5,8 @@ same order, on numpy arrays with the lanes on the last axis: the guards and the 
 counters in integers and comparisons in the target type, every mode's controller through
 :class:`~cdmgen.codegen.reference_batch.BatchReference` (the batch reference of a single
 controller, bit-identical per lane to the scalar :class:`~cdmgen.codegen.reference.Reference`),
-the switches with their bumpless reset, the fall of an invalid mode value to the safe mode,
+the switches with their bumpless reset (a mode's reference shaper handed over from the
+source mode's, as the scalar does), the fall of an invalid mode value to the safe mode,
 and the command rate limit when the IR has one. Every operation is elementwise (selections,
 comparisons, IEEE ``+ - *``), so each lane is bit-identical to the scalar reference fed the
 same inputs from the same state.
@@ -142,12 +143,71 @@ class SupervisorBatchReference:
             np.subtract(vm[k], off, out=vm[k])
         return vm
 
-    def _enter(self, s: SupBatchState, m: int, v: Lanes, idx: Idx) -> NDArray[np.bool_]:
-        """Reset mode ``m``'s controller on lanes ``idx`` to hold the command in force."""
+    def handover(self, s: SupBatchState, m: int, vm: Lanes, idx: Idx,
+                 src: NDArray[Any] | None) -> Lanes | None:
+        """The shaper start rows of mode ``m`` entered on lanes ``idx`` from modes ``src``.
+
+        As ``SupervisorReference.handover``, per group of lanes with the same source: each
+        shaped reference the source shapes too starts at the source's ``y`` (plus its trim,
+        minus the target's, each only when not 0, in the target type) and its ``d``; the
+        others at rest at their (clamped) references.
+
+        Parameters
+        ----------
+        s : SupBatchState
+            The states (the sources' controllers before this step).
+        m : int
+            The mode entered.
+        vm : ndarray
+            Its controller inputs on the lanes ``idx`` (:meth:`mode_inputs`).
+        idx : ndarray
+            The lanes.
+        src : ndarray, optional
+            (idx.size,) each lane's source mode; None: no source (at rest).
+
+        Returns
+        -------
+        ndarray or None
+            (2 ns, idx.size): ``sy`` rows then ``sd`` rows; None when mode ``m`` has no shaper.
+        """
+        ir = self.ir
+        ns = ir.modes[m].controller.ns
+        if not ns:
+            return None
+        start = self.refs[m].rest_start(vm)
+        if src is None:
+            return start
+        r = self.dtype
+        for sv in np.unique(src):
+            pairs = ir.shaper_handover(m, int(sv))
+            if not pairs:
+                continue
+            g = np.flatnonzero(src == sv)
+            lanes = idx[g]
+            sc = s.modes[int(sv)]
+            nxs, nss = ir.modes[int(sv)].controller.nx, ir.modes[int(sv)].controller.ns
+            for k, kk, off_src, off_dst in pairs:
+                y = sc.x[nxs + kk, lanes]
+                if off_src != 0.0:
+                    y = y + r(off_src)
+                if off_dst != 0.0:
+                    y = y - r(off_dst)
+                start[k, g] = y
+                start[ns + k, g] = sc.x[nxs + nss + kk, lanes]
+        return start
+
+    def _enter(self, s: SupBatchState, m: int, v: Lanes, idx: Idx,
+               src: NDArray[Any] | None = None) -> NDArray[np.bool_]:
+        """Reset mode ``m``'s controller on lanes ``idx`` to hold the command in force.
+
+        ``src``: each lane's source mode (its shaper hands over, :meth:`handover`); None:
+        the shaper, if any, restarts at rest (the fall of an invalid mode).
+        """
         ctl = s.modes[m]
         sub = gather(ctl, idx)
-        codes = self.refs[m].reset(sub, s.cmd[:, idx], self.mode_inputs(m, v[:, idx]),
-                                   np.ones(idx.size, dtype=bool))
+        vm = self.mode_inputs(m, v[:, idx])
+        codes = self.refs[m].reset(sub, s.cmd[:, idx], vm, np.ones(idx.size, dtype=bool),
+                                   self.handover(s, m, vm, idx, src))
         scatter(ctl, idx, sub)
         ok: NDArray[np.bool_] = codes == 0
         return ok
@@ -249,8 +309,8 @@ class SupervisorBatchReference:
             if sw.size:
                 dst = self._dst[nxt[sw]]
                 for d in np.unique(dst):
-                    lanes = sw[dst == d]
-                    ok = self._enter(s, int(d), v, lanes)
+                    lanes = sw[dst == d]             # from one or more source modes
+                    ok = self._enter(s, int(d), v, lanes, s.mode[lanes].copy())
                     good, refused = lanes[ok], lanes[~ok]
                     s.mode[good] = d
                     s.count[:, good] = 0
@@ -276,6 +336,8 @@ class SupervisorBatchReference:
         state = s.modes[m]
         sub = state if full else gather(state, idx)
         vm = self.mode_inputs(m, v if full else v[:, idx])
+        nx = self.ir.modes[m].controller.nx
+        before = sub.x[nx:].copy() if self.ir.modes[m].controller.ns else None
         out = self.refs[m].step(sub, vm)
         st = sub.status.copy()
         rl = self.ir.rate_limit
@@ -289,7 +351,9 @@ class SupervisorBatchReference:
                 if b.size:
                     bs = gather(sub, b)
                     vb = vm[:, b]
-                    codes = self.refs[m].reset(bs, a[:, b], vb, np.ones(b.size, dtype=bool))
+                    # the re-step starts from the shaper's state before the step
+                    codes = self.refs[m].reset(bs, a[:, b], vb, np.ones(b.size, dtype=bool),
+                                               None if before is None else before[:, b])
                     okb = np.flatnonzero(codes == 0)
                     ab = a[:, b]
                     if okb.size:

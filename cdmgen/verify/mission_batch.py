@@ -218,8 +218,6 @@ def unsupported(sb: SupervisorBuild) -> str:
 
     Refused, never flown unchecked or flown as another mission:
 
-    - a mode's reference shaper (``codegen.reference_shaper``): the supervisor's batch
-      reference does not yet replay its hand-over at a switch and its recorded state;
     - the nonlinear 6-DOF mission plant (``supervisor.mission.plant: nonlinear``): the lanes
       fly the conditions' linear plants only;
     - a turn (``supervisor.mission.phases[].turn``): the lanes fly the speed reference only.
@@ -227,10 +225,6 @@ def unsupported(sb: SupervisorBuild) -> str:
     sup = sb.config.supervisor
     assert sup is not None
     why = []
-    shaped = [sb.ir.modes[i].name for i in sb.ir.shaped_modes]
-    if shaped:
-        why.append("it does not replay the reference shaper (codegen.reference_shaper: "
-                   f"modes {', '.join(shaped)})")
     if sup.mission.plant == "nonlinear":
         why.append("its lanes fly the conditions' linear plants, not the nonlinear 6-DOF "
                    "R-50 (supervisor.mission.plant: nonlinear)")
@@ -281,8 +275,7 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     """
     why = unsupported(sb)
     if why:
-        raise ConfigError(why, key="codegen.reference_shaper" if sb.ir.shaped_modes
-                          else "supervisor.mission", source=sb.config.source.name)
+        raise ConfigError(why, key="supervisor.mission", source=sb.config.source.name)
     t_start, cpu_start = time.perf_counter(), time.thread_time()
     ir = sb.ir
     sup = sb.config.supervisor

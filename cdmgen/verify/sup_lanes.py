@@ -7,7 +7,8 @@ whole state after the step, word by word, lanes last. A block (:class:`SupRecord
 per step and lane, the inputs ``[ref; meas]`` the C read, its commands and its whole state
 after the step (``name_state_t`` read as words of the target type's size: mode, status,
 counters, the rate limit's window, the command in force and every mode controller's x, cmd,
-fault count and status, located in the words by :class:`Layout`).
+fault count, status and reference shaper (``sy``, ``sd``), located in the words by
+:class:`Layout`).
 
 :func:`replay` steps the batch reference
 (:class:`~cdmgen.codegen.supervisor_batch.SupervisorBatchReference`) on those recorded
@@ -57,10 +58,14 @@ def state_dtype(mod: CModule, ir: SupervisorIR) -> np.dtype[Any]:
         fields = dict(ffi.typeof(mt).fields)
         nxa = ffi.sizeof(fields["x"].type) // np.dtype(real).itemsize if "x" in fields else 0
         sub: Any = {"names": [], "formats": [], "offsets": [], "itemsize": ffi.sizeof(mt)}
+        ns = m.controller.ns
         for fname, fmt in (("x", (real, (max(nxa, 1),))), ("cmd", (real, (ir.nu,))),
-                           ("fault_count", np.uint32), ("status", np.uint8)):
-            if fname == "x" and nxa == 0:
+                           ("fault_count", np.uint32), ("status", np.uint8),
+                           ("sy", (real, (max(ns, 1),))), ("sd", (real, (max(ns, 1),)))):
+            if (fname == "x" and nxa == 0) or (fname in ("sy", "sd") and not ns):
                 continue
+            if fname not in fields:
+                raise ValueError(f"{mt} has no field {fname}: not the supervisor of this IR")
             sub["names"].append(fname)
             sub["formats"].append(fmt)
             sub["offsets"].append(ffi.offsetof(mt, fname))
@@ -269,8 +274,11 @@ def to_batch(layout: Layout, words: Lanes, copy: bool = True) -> SupBatchState:
     modes = []
     for md in ir.modes:
         p = f"{md.name}."
-        x = fl(p + "x")[:md.controller.nx] if md.controller.nx else \
-            np.zeros((0, m), dtype=layout.real)
+        nx, ns = md.controller.nx, md.controller.ns
+        x = fl(p + "x")[:nx] if nx else np.zeros((0, m), dtype=layout.real)
+        if ns:            # BatchState.x: the controller's x, then the shaper's sy and sd
+            x = np.vstack([x, layout.take(words, p + "sy")[:ns],
+                           layout.take(words, p + "sd")[:ns]])
         modes.append(BatchState(x, fl(p + "cmd"), layout.take(words, p + "fault_count")[0],
                                 layout.take(words, p + "status")[0]))
     rate = layout.take(words, "rate_steps")[0] if ir.rate_window else \
@@ -302,21 +310,33 @@ def _fields(ir: SupervisorIR, cmd: Lanes, s: SupBatchState
         out.append(("rate_steps", s.rate[None], False))
     out.append(("cmd", s.cmd, True))
     for md, ms in zip(ir.modes, s.modes, strict=True):
-        if md.controller.nx:
-            out.append((f"{md.name}.x", ms.x, True))
+        nx, ns = md.controller.nx, md.controller.ns
+        if nx:
+            out.append((f"{md.name}.x", ms.x[:nx], True))
         out += [(f"{md.name}.cmd", ms.cmd, True),
                 (f"{md.name}.fault_count", ms.fault_count[None], False),
                 (f"{md.name}.status", ms.status[None], False)]
+        if ns:            # the C's struct order: the shaper's sy, then sd, after status
+            out += [(f"{md.name}.sy", ms.x[nx:nx + ns], True),
+                    (f"{md.name}.sd", ms.x[nx + ns:nx + 2 * ns], True)]
     return out
 
 
 def _label(ir: SupervisorIR, field: str, row: int) -> str:
+    """A compared field's row, readably (``mode hover shaper sy[1] (u_ref)``)."""
     if field == "command":
         return f"command {ir.cmd_names[row]}"
     if field == "count":
         return f"count[{row}]"
     if field == "cmd":
         return f"cmd[{row}] (in force)"
+    if field.endswith((".sy", ".sd")):
+        name, what = field.rsplit(".", 1)
+        md = next(m for m in ir.modes if m.name == name)
+        sh = md.controller.shaper
+        assert sh is not None
+        sig = ir.input_names[md.inputs[sh.refs[row].index]]
+        return f"mode {name} shaper {what}[{row}] ({sig})"
     if field.endswith((".x", ".cmd")):
         return f"{field}[{row}]"
     return field
