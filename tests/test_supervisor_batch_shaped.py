@@ -17,6 +17,7 @@ shaper (a rate-limited shaped supervisor).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,10 @@ pytestmark = pytest.mark.xdist_group("supervisor_batch_shaped")
 def _sb(which: str) -> SupervisorBuild:
     if which == "shaped":
         return build_supervisor(load_config(CASES / "supervisor_shaped.yaml"))
+    if which == "shaped64":
+        cfg = load_config(CASES / "supervisor_shaped.yaml")
+        return build_supervisor(dataclasses.replace(
+            cfg, codegen=dataclasses.replace(cfg.codegen, dtype="float64")))
     path = CASES / "supervisor_rate.yaml"
     old = "  nan_policy: hold\n"
     text = path.read_text()
@@ -104,16 +109,16 @@ def _inputs(sb: SupervisorBuild, n: int, k_steps: int, seed: int) -> tuple[Any, 
     v[:60, iu, 1] = 2
     v[:10, ith, 1] = np.nan
     corrupt[:60, :2] = False
-    return v, corrupt
+    return v.astype(np.float32 if ir.dtype == "float32" else np.float64), corrupt
 
 
-@pytest.mark.parametrize("which", ["shaped", "rate"])
+@pytest.mark.parametrize("which", ["shaped", "rate", "shaped64"])
 def test_the_batch_reference_is_the_scalar_reference_with_a_shaper(which: str) -> None:
     """Every lane's commands and whole state (mode, counters, rate window, every mode's x,
     cmd, sy and sd) equal a scalar run's bit for bit at every step, through switches in both
     directions (hand-overs with and without trims), lanes entering one mode from two
     sources in one step, corrupted mode values (the safe mode's shaper at rest) and, on the
-    rate-limited variant, rate-limited re-steps."""
+    rate-limited variant, rate-limited re-steps; in float32 and float64."""
     sb = _sb(which)
     ir = sb.ir
     assert ir.shaped_modes == tuple(range(len(ir.modes)))
@@ -145,7 +150,8 @@ def test_the_batch_reference_is_the_scalar_reference_with_a_shaper(which: str) -
             want, got = ref_snapshot(ss[lane], sb), ref_snapshot(_lane_state(sb, bs, lane), sb)
             assert want[0] == got[0], (k, lane)
             assert np.array_equal(want[1], got[1]), (k, lane)
-            assert np.array_equal(np.float32(c).view(np.uint32), cb[:, lane].view(np.uint32))
+            assert np.array_equal(np.asarray(c, dtype=cb.dtype).view(np.uint8),
+                                  cb[:, lane].view(np.uint8))
     assert taken == set(range(ir.nt))
     assert mixed > 0 and handed > 0 and corrupt.any()
     assert (limited > 0) == (which == "rate")
