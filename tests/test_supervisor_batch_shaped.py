@@ -191,11 +191,11 @@ def _eq64(a: Any, b: Any) -> bool:
                                np.asarray(b, dtype=np.float64).view(np.uint64)))
 
 
-@pytest.mark.parametrize(("which", "steps"), [("shaped", 1800), ("rate", 1800)])
-def test_the_batch_mission_of_a_shaped_supervisor_is_bit_exact(which: str, steps: int,
+@pytest.mark.parametrize(("which", "steps"), [("shaped", None), ("rate", 1800)])
+def test_the_batch_mission_of_a_shaped_supervisor_is_bit_exact(which: str, steps: int | None,
                                                                work: str) -> None:
-    """The shaped supervisor's linear mission (its first 18 s: the theta failure and its
-    recovery in hover, the switch to forward on the ramp) on three lanes: every lane
+    """The shaped supervisor's linear mission on three lanes (the whole mission: every
+    transition, both directions; the rate-limited variant's first 18 s): every lane
     bit-exact against the batch reference (shaper fields included), and lanes 0 and 2 equal
     the scalar mission (``fly``: the C and the scalar reference in lockstep) bit for bit."""
     sb = _sb(which)
@@ -203,7 +203,10 @@ def test_the_batch_mission_of_a_shaped_supervisor_is_bit_exact(which: str, steps
     fam = plant_family(sb)
     run = fly(sb, mod, fam, max_steps=steps)
     assert run.bit_exact and not run.failures, (run.first_mismatch, run.failures)
-    assert len(run.switches) >= 3
+    pairs = {(sw.src, sw.dst) for sw in run.switches}
+    names = [m.name for m in sb.ir.modes]
+    every = {(names[t.src], names[t.dst]) for t in sb.ir.transitions}
+    assert pairs == every if steps is None else len(pairs) >= 3
     mb = fly_batch(sb, mod, FamilyLanes.compiled(fam, 3, mod), record=[0, 2], max_steps=steps)
     assert mb.bit_exact, [mb.describe(int(la)) for la in mb.mismatched]
     y, cmd, modes = np.array(run.y), np.array(run.cmd), np.array(run.modes)
