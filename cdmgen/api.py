@@ -676,8 +676,8 @@ def mission_monte_carlo(config: Any, missions: int | None = None, *,
     Raises
     ------
     ConfigError
-        Not a supervisor configuration, or an invalid one; a supervisor whose modes have a
-        reference shaper (the batch path does not replay it yet).
+        Not a supervisor configuration, or an invalid one (a nonlinear mission on
+        conditions that are not the whole built-in R-50, say).
     """
     from .build_supervisor import build_supervisor
     from .report.mission_mc import mission_monte_carlo as run
@@ -698,8 +698,4 @@ def mission_monte_carlo(config: Any, missions: int | None = None, *,
                               "'supervisor' section with its mission)", key="supervisor",
                               source=cfg.source.name)
         sb = build_supervisor(cfg)
-    out = run(sb, missions, max_steps=max_steps)
-    if out.skipped:
-        raise ConfigError(out.skipped, key="codegen.reference_shaper",
-                          source=sb.config.source.name)
-    return out
+    return run(sb, missions, max_steps=max_steps)

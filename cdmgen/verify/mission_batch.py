@@ -263,30 +263,6 @@ def mission_signals(sb: SupervisorBuild, plant: LanePlant
             [plant.inputs.index(c) for c in ir.cmd_names], ir.ref_names.index(f"{SPEED}_ref"))
 
 
-def unsupported(sb: SupervisorBuild) -> str:
-    """Why the batch path cannot fly this supervisor's mission (empty: it can).
-
-    Refused, never flown unchecked or flown as another mission:
-
-    - a mode's reference shaper (``codegen.reference_shaper``): the supervisor's batch
-      reference does not yet replay its hand-over at a switch and its recorded state.
-
-    The nonlinear 6-DOF plant and the turns are flown (the caller gives the lanes of the
-    mission plant, :func:`cdmgen.verify.mission_vehicle.sixdof_lanes`).
-    """
-    sup = sb.config.supervisor
-    assert sup is not None
-    why = []
-    shaped = [sb.ir.modes[i].name for i in sb.ir.shaped_modes]
-    if shaped:
-        why.append("it does not replay the reference shaper (codegen.reference_shaper: "
-                   f"modes {', '.join(shaped)})")
-    if not why:
-        return ""
-    return ("the batch path cannot fly this mission yet: " + "; ".join(why)
-            + "; cdmgen verify flies it, one lane")
-
-
 # the plant of a diverging lane overflows (and its casts to float32): expected, and counted
 @np.errstate(over="ignore", invalid="ignore")
 def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
@@ -328,10 +304,6 @@ def fly_batch(sb: SupervisorBuild, mod: CModule, plant: LanePlant, *,
     -------
     MissionBatch
     """
-    why = unsupported(sb)
-    if why:
-        raise ConfigError(why, key="codegen.reference_shaper" if sb.ir.shaped_modes
-                          else "supervisor.mission", source=sb.config.source.name)
     t_start, cpu_start = time.perf_counter(), time.thread_time()
     ir = sb.ir
     sup = sb.config.supervisor
