@@ -1,7 +1,8 @@
 """Benchmark of the mission's Monte Carlo: supervisor steps per second with its C in the loop.
 
-For examples/r50_mission.yaml (four modes on all four axes, 10,000 steps per mission), in
-one run:
+For examples/r50_mission.yaml (four modes on all four axes with the reference shaper; the
+nonlinear 6-DOF R-50 with servos, sensors and moderate turbulence; 15,500 steps per mission
+with two 120 deg turns), in one run:
 
 - *scalar*: verify's mission (``cdmgen.verify.mission.fly``): one cffi call of the
   supervisor's ``name_step`` per step and the scalar reference beside it, compared bit for
@@ -18,6 +19,10 @@ missions of 10,000 steps in under a minute. The load of the machine is printed w
 figure (``uptime``'s). Not a test:
 
     .venv/bin/python bench/bench_mission.py [-n 1000] [--steps 10000] [--config FILE] [--ideal]
+        [--linear]
+
+``--linear`` flies the mission on the conditions' linear plants interpolated in speed
+(``supervisor.mission.plant: linear``) instead of the config's plant.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from cdmgen.verify.mission import fly, load_supervisor
 from cdmgen.verify.mission_batch import fly_batch
 from cdmgen.verify.mission_envlanes import mission_lanes
 from cdmgen.verify.mission_plant import plant_family
+from cdmgen.verify.mission_vehicle import sixdof_lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -58,11 +64,15 @@ def main() -> None:
     ap.add_argument("--scalar-steps", type=int, default=2000,
                     help="steps of the scalar mission timed")
     ap.add_argument("--config", default=str(ROOT / "examples" / "r50_mission.yaml"))
+    ap.add_argument("--linear", action="store_true",
+                    help="fly the conditions' linear plants (supervisor.mission.plant: linear)")
     ap.add_argument("--ideal", action="store_true",
                     help="without the config's verify.actuators / sensors / turbulence "
                          "(ideal servos and sensors, calm air; the same C)")
     args = ap.parse_args()
     text = Path(args.config).read_text()
+    if args.linear:
+        text = text.replace("    plant: nonlinear\n", "    plant: linear\n")
     cfg = loads_config(text, args.config)
     if args.ideal:
         cfg = dataclasses.replace(cfg, verify=dataclasses.replace(
@@ -72,7 +82,12 @@ def main() -> None:
     print(f"The Monte Carlo of {sb.ir.name}'s mission with the supervisor's C in the loop "
           f"({len(sb.ir.modes)} modes, {sb.ir.nx} controller states, {sb.ir.nu} commands; "
           f"{_load()})")
-    print(f"  plant: {mission_lanes(sb, fam, 1)[0].description}")
+    sup = sb.config.supervisor
+    assert sup is not None
+    nonlinear = sup.mission.plant == "nonlinear"
+    line = sixdof_lanes(sb, fam, 1).description if nonlinear else \
+        mission_lanes(sb, fam, 1)[0].description
+    print(f"  plant: {line}")
     with tempfile.TemporaryDirectory() as tmp:
         mod, _ = load_supervisor(sb, None, Path(tmp))
         t0 = time.perf_counter()
@@ -102,18 +117,26 @@ def main() -> None:
               f"and {tm.cpu_bound * 1000 / max(b.lanes, 1):.1f} s per 1,000 missions (the "
               f"larger of the two; the machine's load makes the wall time longer)")
         print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
-        _study, a, bb, _v = perturbed_family(sb, args.n)
-        plant, sensors = mission_lanes(sb, fam, args.n, a, bb, [int(x) for x in mc.seeds], mod)
-        alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps,
-                          sensors=sensors)
+        _study, a, bb, values = perturbed_family(sb, args.n)
+        seeds = [int(x) for x in mc.seeds]
+        if nonlinear:
+            six = sixdof_lanes(sb, fam, args.n, values, seeds, mod)
+            alone = fly_batch(sb, mod, six, reference=False, max_steps=args.steps,
+                              sensors=six.measure, heading=six.heading)
+        else:
+            plant, sensors = mission_lanes(sb, fam, args.n, a, bb, seeds, mod)
+            alone = fly_batch(sb, mod, plant, reference=False, max_steps=args.steps,
+                              sensors=sensors)
         print(f"  batch, C only (no reference): {alone.steps_per_s:,.0f} steps/s "
               f"(C {alone.timing.c:.1f} s, plant {alone.timing.plant:.1f} s of "
               f"{alone.timing.wall:.1f} s)")
     print(f"  goal >= 1,000,000 checked steps/s: {rate:,.0f} "
           f"({'met' if rate >= 1e6 else 'NOT met'})")
     if b.steps >= 10_000 and b.lanes >= 1000:
-        print(f"  goal 1,000 missions of 10,000 steps in under a minute: {tm.wall:.1f} s for "
-              f"{b.lanes:,} ({'met' if tm.wall < 60 * b.lanes / 1000 else 'NOT met'})")
+        per_10k = tm.wall * 10_000 / b.steps * 1000 / b.lanes
+        print(f"  goal 1,000 missions of 10,000 steps in under a minute: {per_10k:.1f} s per "
+              f"1,000 missions of 10,000 steps ({tm.wall:.1f} s for {b.lanes:,} of "
+              f"{b.steps:,}; {'met' if per_10k < 60 else 'NOT met'})")
     print(f"  ({_load()} at the end)")
 
 

@@ -43,7 +43,7 @@ void CDMGEN_FN(_sixdof_attitude)(size_t n, const double *x, double *phi, double 
 
 /* Lanes are stepped CH at a time, each expression a loop over them (vectorised; no lane's
  * operations are reordered). */
-#define CH 8
+#define CH 16
 #define FOR_Q for (q = 0; q < CH; ++q)
 
 typedef double lanes_t[CH];

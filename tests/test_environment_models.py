@@ -145,3 +145,31 @@ def test_gusts_enter_through_the_velocity_derivatives() -> None:
     e = gust_columns(a, ["u", "q", "theta"])
     assert np.array_equal(e[:, 0], [0.05, 0.0, 0.0]) and np.all(e[:, 1:] == 0)
     assert scipy.linalg.norm(e) > 0
+
+
+def test_the_noise_and_gust_streams_do_not_depend_on_the_refill_size(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A lane's sensor noise and gusts are the same bits whatever the number of frames drawn
+    per refill (and the batch they ride in): the batch mission's lanes equal verify's flight.
+    Drawing the lanes in another order would differ (the check can fail)."""
+    import cdmgen.plant.sensors as sensors
+
+    d = Dryden("moderate", 50.0, 0.0)
+    a = GustField(d, 0.01, 18, [4, 9, 2]).sequence(700)
+    b = GustField(d, 0.01, 18, [4, 9, 2], chunk=7).sequence(700)
+    c = GustField(d, 0.01, 18, [9]).sequence(700)
+    assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
+    assert np.array_equal(a[:, :, 1].view(np.uint64), c[:, :, 0].view(np.uint64))
+    assert not np.array_equal(a[:, :, 0], a[:, :, 1])
+    y = np.zeros((2, 3))
+    spec = [Sensor(noise_std=0.1, delay=1), Sensor(noise_std=2.0)]
+    one = SensorBank(spec, 5, [4, 9, 2])
+    want = np.array([one.measure(y) for _ in range(300)])
+    monkeypatch.setattr(sensors, "CHUNK", 11)
+    other = SensorBank(spec, 5, [4, 9, 2])
+    got = np.array([other.measure(y) for _ in range(300)])
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    swapped = SensorBank(spec, 5, [9, 4, 2])
+    got = np.array([swapped.measure(y) for _ in range(300)])
+    assert np.array_equal(got[:, :, 0].view(np.uint64), want[:, :, 1].view(np.uint64))
+    assert not np.array_equal(got[:, :, 0], want[:, :, 0])

@@ -403,3 +403,63 @@ def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild, f
         c.advance(u)
         d.advance(u)
     assert not np.array_equal(c.output(), d.output())
+
+
+# ---------------------------------------------------------------- the Monte Carlo
+
+
+def test_a_lane_of_the_batch_mission_on_the_6dof_is_verify_s_flight(
+        short: SupervisorBuild, mod: CModule, flown: Any) -> None:
+    """The Monte Carlo's path (N lanes of the compiled 6-DOF plant, the supervisor's C per
+    step for every lane, the batch reference replaying every step, the shaper and the turn
+    included): bit-exact, and with the nominal vehicle and seed 0 a lane is verify's flight
+    bit for bit, its turn measured as verify measures it."""
+    from cdmgen.verify.mission_batch import fly_batch
+    from cdmgen.verify.mission_vehicle import sixdof_lanes
+
+    fam = plant_family(short)
+    six = sixdof_lanes(short, fam, 3, None, [11, 0, 12], mod)
+    assert six.plant._c is not None
+    mb = fly_batch(short, mod, six, envelope_outputs=["phi", "theta"], record=[1],
+                   sensors=six.measure, heading=six.heading)
+    assert mb.bit_exact and mb.steps == flown.steps == 2300, mb.describe(int(mb.mismatched[0]))
+    assert mb.plant == flown.plant
+    for got, want in ((mb.recorded["y"][:, :, 0], flown.y), (mb.recorded["cmd"][:, :, 0],
+                                                             flown.cmd)):
+        assert np.array_equal(got.view(np.uint64), np.array(want, dtype=float).view(np.uint64))
+    assert list(mb.recorded["mode"][:, 0]) == flown.modes
+    fig = flight_figures(short, fam.outputs, flown.y, flown.cmd, flown.pose)
+    assert mb.figures.turn_deg.shape == (1, 3)
+    assert math.isclose(mb.figures.turn_deg[0, 1], fig.turns[0].flown_deg, rel_tol=1e-12)
+    assert not np.isclose(mb.figures.turn_deg[0, 0], mb.figures.turn_deg[0, 1])
+    assert math.isclose(mb.figures.max_abs["theta"][1], fig.max_abs["theta"], rel_tol=1e-12)
+
+
+def test_the_monte_carlo_of_the_nonlinear_mission(short: SupervisorBuild,
+                                                  mod: CModule) -> None:
+    """cdmgen's Monte Carlo of the example's mission on the 6-DOF R-50: each lane its own
+    derivative draws and noise and gust seeds, bit-exact, the turn judged; deterministic; a
+    heading bound no lane can meet fails every lane, naming the turn (the check can fail)."""
+    from cdmgen.config.supervisor import EnvelopeSpec
+    from cdmgen.report.mission_mc import mission_monte_carlo
+    from cdmgen.verify.envelope import judge
+
+    mc = mission_monte_carlo(short, 5, mod=mod)
+    b = mc.batch
+    assert b.bit_exact and b.lanes == 5 and b.steps == 2300
+    assert b.plant.startswith("nonlinear 6-DOF R-50")
+    assert set(mc.values) == {"Mu", "Lv", "Yv"} and mc.turns == (("turn", 90.0),)
+    assert b.figures.turn_deg.shape == (1, 5)
+    assert np.all(np.abs(b.figures.turn_deg - 90.0) < 45.0), b.figures.turn_deg
+    assert len({round(float(x), 9) for x in b.figures.turn_deg[0]}) == 5   # lanes differ
+    rows = [r[0] for r in mc.table().rows]
+    assert "turn turn: heading change [deg]" in rows
+    again = mission_monte_carlo(short, 5, mod=mod)
+    assert np.array_equal(again.batch.figures.turn_deg, b.figures.turn_deg)
+    assert np.array_equal(again.verdict.usage, mc.verdict.usage)
+    env = dataclasses.replace(short.config.supervisor.mission.envelope,  # type: ignore[union-attr]
+                              heading_error=0.01)
+    assert isinstance(env, EnvelopeSpec)
+    v = judge(short, b, plant_family(short).outputs, env)
+    assert not v.completed.any()
+    assert all("the turn of phase turn changed the heading" in r for r in v.reasons)

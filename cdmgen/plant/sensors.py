@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
-CHUNK = 1024
+CHUNK = 128  # frames drawn per refill (the stream does not depend on it)
 
 
 @dataclass(frozen=True)

@@ -183,7 +183,7 @@ class GustField:
     """
 
     def __init__(self, model: Dryden, t: float, seed: int, lane_seeds: Sequence[int],
-                 chunk: int = 1024) -> None:
+                 chunk: int = 128) -> None:
         self.model = model
         self.phi, self.l, self.c = model.discrete(t)
         n = self.phi.shape[0]
