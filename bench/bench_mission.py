@@ -116,7 +116,10 @@ def main() -> None:
               f"{tm.cpu_replay:.1f} s: on two idle cores about {idle:,.0f} checked steps/s "
               f"and {tm.cpu_bound * 1000 / max(b.lanes, 1):.1f} s per 1,000 missions (the "
               f"larger of the two; the machine's load makes the wall time longer)")
-        print(f"    {mc.verdict.share:.1%} completed within the envelope ({_load()})")
+        full = round(sup.mission.duration / sb.ir.sample_time)
+        cut = (f"; the missions were cut at {b.steps:,} of their {full:,} steps, so the "
+               "end-of-mission checks fail") if b.steps < full else ""
+        print(f"    {mc.verdict.share:.1%} completed within the envelope{cut} ({_load()})")
         _study, a, bb, values = perturbed_family(sb, args.n)
         seeds = [int(x) for x in mc.seeds]
         if nonlinear:
