@@ -123,7 +123,7 @@ def main() -> None:
         _study, a, bb, values = perturbed_family(sb, args.n)
         seeds = [int(x) for x in mc.seeds]
         if nonlinear:
-            six = sixdof_lanes(sb, fam, args.n, values, seeds, mod)
+            six = sixdof_lanes(sb, fam, args.n, values, seeds, compiled=True)
             alone = fly_batch(sb, mod, six, reference=False, max_steps=args.steps,
                               sensors=six.measure, heading=six.heading)
         else:

@@ -10,8 +10,9 @@
  * lane here equals the numpy lane and the single run of Python floats bit for bit (a test
  * compares them). Arrays are lanes-last (row i of lane l at [i * n + l]).
  *
- * Built by cdmgen.verify.compile into the verification module with the batch driver's
- * -DCDMGEN_NAME=<name>: the functions are name_sixdof_period and name_sixdof_attitude.
+ * Built once per process by cdmgen.verify.sixdof_c into its own cffi module, with the
+ * generated C's strict flags and -DCDMGEN_NAME=cdmgen: the functions are
+ * cdmgen_sixdof_period and cdmgen_sixdof_attitude.
  */
 #include <float.h>
 #include <math.h>

@@ -357,8 +357,8 @@ def test_a_lane_of_the_6dof_plant_equals_its_single_run(short: SupervisorBuild,
     assert not np.array_equal(batch.pose()[:, 0], batch.pose()[:, 1])   # the streams differ
 
 
-def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild, flown: Any,
-                                                       mod: CModule) -> None:
+def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild,
+                                                       flown: Any) -> None:
     """``c_runtime/sixdof_lanes.c`` (the batch mission's plant) is the numpy lanes' twin: with
     per-lane parameter draws, the servos' rate limits, gusts, the omega x I omega terms and
     lanes that are not a multiple of its chunk, every output, pose and servo state of every
@@ -382,7 +382,7 @@ def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild, f
     for inertia in (None, (0.7, 1.9, 2.1)):
         model = sixdof.SixDof(p=p, inertia=inertia)
         a = SixDofPlant(model, fam.c, env, t, lanes=n, lane_seeds=range(n))
-        b = SixDofPlant(model, fam.c, env, t, lanes=n, lane_seeds=range(n), mod=mod)
+        b = SixDofPlant(model, fam.c, env, t, lanes=n, lane_seeds=range(n), compiled=True)
         assert b._c is not None and a._c is None
         for k in range(300):
             u = np.zeros((len(fam.inputs), n))
@@ -395,8 +395,9 @@ def test_the_compiled_6dof_lanes_equal_the_numpy_lanes(short: SupervisorBuild, f
         assert a.finite() and b.finite()
     moved = dict(p, Mu=p["Mu"] * (1 + 1e-12))
     c = SixDofPlant(sixdof.SixDof(p=moved), fam.c, env, t, lanes=n, lane_seeds=range(n),
-                    mod=mod)
-    d = SixDofPlant(sixdof.SixDof(p=p), fam.c, env, t, lanes=n, lane_seeds=range(n), mod=mod)
+                    compiled=True)
+    d = SixDofPlant(sixdof.SixDof(p=p), fam.c, env, t, lanes=n, lane_seeds=range(n),
+                    compiled=True)
     for k in range(50):
         u = np.zeros((len(fam.inputs), n))
         u[u_idx, :] = np.array(flown.cmd[k])[:, None]
@@ -418,7 +419,7 @@ def test_a_lane_of_the_batch_mission_on_the_6dof_is_verify_s_flight(
     from cdmgen.verify.mission_vehicle import sixdof_lanes
 
     fam = plant_family(short)
-    six = sixdof_lanes(short, fam, 3, None, [11, 0, 12], mod)
+    six = sixdof_lanes(short, fam, 3, None, [11, 0, 12], compiled=True)
     assert six.plant._c is not None
     mb = fly_batch(short, mod, six, envelope_outputs=["phi", "theta"], record=[1],
                    sensors=six.measure, heading=six.heading)

@@ -289,7 +289,7 @@ def mission_monte_carlo(sb: SupervisorBuild, n: int | None = None, *,
             lane_seeds = [int(x) for x in seeds[lo:hi]]
             if nonlinear:
                 six = sixdof_lanes(sb, fam, hi - lo, {k: v[lo:hi] for k, v in values.items()},
-                                   lane_seeds, mod)
+                                   lane_seeds, compiled=True)
                 plant: LanePlant = six
                 sensors: Sensors | None = six.measure
                 heading: Heading | None = six.heading

@@ -56,8 +56,7 @@ def batch_cdef(name: str) -> str:
     """Declarations of the batch driver's functions (``name_batch_init/step/...``).
 
     ``init``, ``step``, ``reset``, ``advance``, ``rows``, ``blend``, ``servos``, ``affine``
-    and ``run``; and ``name_sixdof_period`` / ``name_sixdof_attitude``
-    (``c_runtime/sixdof_lanes.c``, the 6-DOF R-50 over lanes).
+    and ``run``.
     """
     r, s = f"{name}_real_t", f"{name}_state_t"
     return (f"void {name}_batch_init({s} *s, size_t n);\n"
@@ -76,12 +75,6 @@ def batch_cdef(name: str) -> str:
             f"double *s, double *hist, unsigned char *acting);\n"
             f"void {name}_batch_affine(size_t n, int rows, int k, const double *m, "
             f"size_t lane_stride, const double *z, double *out);\n"
-            f"void {name}_sixdof_period(size_t n, const double *par, const double *gyro, "
-            f"int sub, int rk_sub, double h_rk, int ns, const int *servo_in, "
-            f"const double *servo_coef, double h_servo, double *sy, double *sv, "
-            f"const double *cmd, const double *wind, double *x);\n"
-            f"void {name}_sixdof_attitude(size_t n, const double *x, double *phi, "
-            f"double *theta, double *psi);\n"
             f"int {name}_batch_run({s} *s, size_t n, int steps, int np_, int mp, int rows, "
             f"const double *out_m, size_t out_tile, const double *upd_m, size_t upd_tile, "
             f"double *z, double *pending, const int *u_index, const int *meas_pos, int nrec, "
@@ -105,8 +98,6 @@ class CModule:
         ``name_batch_rows`` and ``name_batch_blend`` (lanes-last plant rows),
         ``name_batch_servos`` (the mission's servos over a frame)
         (``c_runtime/batch_driver.c``: one call runs every lane),
-        ``name_sixdof_period`` and ``name_sixdof_attitude`` (``c_runtime/sixdof_lanes.c``:
-        the 6-DOF R-50 over lanes),
         ``name_batch_affine`` (the lanes' float64 plants in the order of
         :func:`cdmgen.verify.plant.affine`) and ``name_batch_run`` (blocks of closed-loop
         steps, plants included, recorded for the reference's replay).
@@ -153,16 +144,12 @@ def load(src_dir: Path, name: str, work: Path, opt: tuple[str, ...] = ("-O2",)) 
     batch_obj = work / f"{name}_batch.o"
     compile_object(c_runtime_dir() / "batch_driver.c", batch_obj,
                    (*opt, "-O3", *batch_flags(src_dir, name)))
-    sixdof_obj = work / f"{name}_sixdof.o"
-    compile_object(c_runtime_dir() / "sixdof_lanes.c", sixdof_obj,
-                   (*opt, "-O3", f"-DCDMGEN_NAME={name}"))
     modname = f"_cdmgen_{name}_{uuid.uuid4().hex[:12]}"
     ffi = cffi.FFI()
     ffi.cdef((src_dir / f"{name}_cdef.h").read_text() + batch_cdef(name))
     ffi.set_source(modname, f'#include "{name}.h"\n' + batch_cdef(name),
-                   include_dirs=[str(src_dir)],
-                   extra_objects=[str(obj), str(batch_obj), str(sixdof_obj)],
-                   extra_compile_args=["-ffp-contract=off"], libraries=["m"])
+                   include_dirs=[str(src_dir)], extra_objects=[str(obj), str(batch_obj)],
+                   extra_compile_args=["-ffp-contract=off"])
     try:
         from contextlib import redirect_stderr, redirect_stdout
         from io import StringIO

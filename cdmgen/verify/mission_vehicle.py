@@ -60,6 +60,7 @@ from .mission_env import mission_environment
 from .mission_envlanes import mission_lanes
 from .mission_lanes import LanePlant
 from .mission_plant import PlantFamily
+from .sixdof_c import sixdof_module
 
 Array = NDArray[np.float64]
 
@@ -167,18 +168,17 @@ class SixDofPlant:
         Number of runs (1: Python floats).
     lane_seeds : sequence of int, optional
         Each lane's noise and gust stream (default ``0, 1, ...``).
-    mod : CModule, optional
-        A compiled verification module: over several lanes, :meth:`advance` and the
-        attitude of :meth:`output` run its ``name_sixdof_period`` / ``name_sixdof_attitude``
-        (``c_runtime/sixdof_lanes.c``), the compiled twin of the numpy lanes (the same
-        bits, far faster); None: numpy.
+    compiled : bool
+        Over several lanes, run :meth:`advance` and the attitude of :meth:`output` in
+        ``c_runtime/sixdof_lanes.c`` (:func:`cdmgen.verify.sixdof_c.sixdof_module`), the
+        compiled twin of the numpy lanes (the same bits, far faster); False: numpy.
     """
 
     nonlinear = True
 
     def __init__(self, model: sixdof.SixDof, c: Array, env: LoopEnvironment | None,
                  t: float, lanes: int = 1, lane_seeds: Sequence[int] | None = None,
-                 mod: CModule | None = None) -> None:
+                 compiled: bool = False) -> None:
         self.model = model
         self.lanes = lanes
         self.t = t
@@ -208,7 +208,7 @@ class SixDofPlant:
             else SensorBank(env.sensors, env.seed, seeds)
         self.gusts = None if env is None or env.turbulence is None else GustField(
             env.turbulence, t, env.gust_seed, seeds)
-        self._c = None if mod is None or self._one else _Compiled(self, mod)
+        self._c = _Compiled(self, sixdof_module()) if compiled and not self._one else None
         self.description = (
             f"nonlinear 6-DOF R-50 ({sixdof.LABEL}; quaternion attitude, NED position; "
             f"RK4, {RK4_SUBSTEPS} sub-steps per {t:g} s period"
@@ -425,7 +425,7 @@ class SixDofLanes:
 def sixdof_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,
                  values: dict[str, Array] | None = None,
                  lane_seeds: Sequence[int] | None = None,
-                 mod: CModule | None = None) -> SixDofLanes:
+                 compiled: bool = False) -> SixDofLanes:
     """N lanes of the config's 6-DOF mission plant (servos, sensors, gusts) with per-lane draws.
 
     Parameters
@@ -441,8 +441,8 @@ def sixdof_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,
         nominal.
     lane_seeds : sequence of int, optional
         Each lane's noise and gust stream (default ``0 .. N-1``).
-    mod : CModule, optional
-        The compiled twin of the lanes (:class:`SixDofPlant`'s ``mod``; the same bits).
+    compiled : bool
+        Step the lanes in their compiled twin (:class:`SixDofPlant`'s; the same bits).
 
     Raises
     ------
@@ -460,7 +460,7 @@ def sixdof_lanes(sb: SupervisorBuild, family: PlantFamily, lanes: int,
         model = sixdof.SixDof(p=p, inertia=model.inertia)
     env = mission_environment(sb, family)
     return SixDofLanes(SixDofPlant(model, family.c, env, sb.ir.sample_time, lanes,
-                                   lane_seeds, mod), family)
+                                   lane_seeds, compiled), family)
 
 
 def sixdof_model(sb: SupervisorBuild) -> sixdof.SixDof:
