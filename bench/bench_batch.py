@@ -17,6 +17,10 @@ Then ``cdmgen report CONFIG --monte-carlo N --no-compare`` against python-contro
 report's length, not ``--steps``), side by side. Not a test:
 
     .venv/bin/python bench/bench_batch.py [-n 10000] [--steps 6000] [--pc-plants 500]
+        [--missions 1000]
+
+Then the Monte Carlo of the bundled mission (``bench/bench_mission.py -n MISSIONS``: the
+supervisor's C on the nonlinear 6-DOF R-50, checked steps per second).
 """
 
 from __future__ import annotations
@@ -156,6 +160,8 @@ def main() -> None:
                     help="plants timed with forced_response (per-plant cost, scaled to n)")
     ap.add_argument("--only", default=",".join(EXAMPLES))
     ap.add_argument("--no-report", action="store_true", help="skip the cdmgen report run")
+    ap.add_argument("--missions", type=int, default=1000,
+                    help="missions of the mission's Monte Carlo (bench_mission.py); 0: skip")
     args = ap.parse_args()
     bm = _bench_module()
     print(f"Controller steps per second with the generated C in the loop ({args.n:,} plants x "
@@ -188,6 +194,13 @@ def main() -> None:
         print(f"  goal >= 1,000,000 checked steps/s, {name}: {chk:,.0f} "
               f"({'met' if chk >= 1e6 else 'NOT met'})")
     print(f"  ({_load()} at the end)")
+    if args.missions:
+        print(f"\nThe Monte Carlo of the mission (bench/bench_mission.py -n {args.missions}: "
+              "the bundled supervisor on the nonlinear 6-DOF R-50, every step of every "
+              "mission checked bit for bit):")
+        sys.stdout.flush()
+        subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mission.py"), "-n",
+                        str(args.missions)], check=False)
     if args.no_report:
         return
     name = EXAMPLES[0]
