@@ -7,6 +7,8 @@ And the D-scaled upper bound of mu for the multi-loop disk margin.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .matching import Array, CArray
@@ -39,19 +41,7 @@ def inv_small(m: CArray) -> CArray:
         return np.asarray(np.stack([np.stack(row, -1) for row in cof], -2)
                           / det[..., None, None])
     a = [[m[..., i, j] for j in range(4)] for i in range(4)]
-    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
-    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
-    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
-    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
-    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
-    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
-    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
-    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
-    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
-    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
-    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
-    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
-    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
+    (s0, s1, s2, s3, s4, s5), (c0, c1, c2, c3, c4, c5), det = _laplace4(a)
     b = [[a[1][1] * c5 - a[1][2] * c4 + a[1][3] * c3,
           -a[0][1] * c5 + a[0][2] * c4 - a[0][3] * c3,
           a[3][1] * s5 - a[3][2] * s4 + a[3][3] * s3,
@@ -71,6 +61,28 @@ def inv_small(m: CArray) -> CArray:
     return np.asarray(np.stack([np.stack(row, -1) for row in b], -2) / det[..., None, None])
 
 
+def _laplace4(a: list[list[Any]]) -> tuple[tuple[Any, ...], tuple[Any, ...], Any]:
+    """The 2 x 2 minors of a 4 x 4 and its determinant.
+
+    The minors of its top rows (``s0..s5``) and bottom rows (``c0..c5``), and its
+    determinant by Laplace's expansion along them (entries: arrays of every matrix).
+    """
+    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
+    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
+    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
+    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
+    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
+    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
+    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
+    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
+    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
+    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
+    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
+    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
+    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
+    return (s0, s1, s2, s3, s4, s5), (c0, c1, c2, c3, c4, c5), det
+
+
 def inv_diagonal(m: CArray) -> CArray:
     """The diagonal of the inverse of a stack of small square matrices, shape (..., n).
 
@@ -88,19 +100,7 @@ def inv_diagonal(m: CArray) -> CArray:
         det = a[0][0] * minors[0] - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0]) \
             + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
         return np.asarray(np.stack(minors, -1) / det[..., None])
-    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
-    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
-    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
-    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
-    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
-    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
-    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
-    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
-    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
-    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
-    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
-    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
-    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
+    (s0, s1, s2, s3, s4, _s5), (_c0, c1, c2, c3, c4, c5), det = _laplace4(a)
     d = [a[1][1] * c5 - a[1][2] * c4 + a[1][3] * c3,
          a[0][0] * c5 - a[0][2] * c2 + a[0][3] * c1,
          a[3][0] * s4 - a[3][1] * s2 + a[3][3] * s0,
