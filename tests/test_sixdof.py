@@ -181,3 +181,23 @@ def test_gyroscopic_term_only_with_user_inertias() -> None:
     assert gyro[0, iq] - none[0, iq] == pytest.approx(-(1.0 - 3.0) / 2.0 * 0.5 * 0.4)
     t = trim.solve(p, 0.0, inertia=(1.0, 2.0, 3.0))
     assert t.residual == 0.0
+
+
+def test_the_compiled_lanes_without_servos_or_gusts_equal_numpy() -> None:
+    """c_runtime/sixdof_lanes.c with ideal servos and calm air (no servo rows, no wind) over
+    five lanes of random inputs: every output of every lane equals the numpy lanes' bit for
+    bit over 500 periods (the servo and gust paths: tests/test_mission_nonlinear.py)."""
+    from cdmgen.verify.mission_vehicle import SixDofPlant
+
+    model = sixdof.SixDof.from_parameters(r50.parameters("hover"))
+    n = 5
+    a = SixDofPlant(model, np.eye(13), None, 0.01, lanes=n)
+    b = SixDofPlant(model, np.eye(13), None, 0.01, lanes=n, compiled=True)
+    rng = np.random.default_rng(1)
+    for k in range(500):
+        u = rng.uniform(-0.3, 0.3, (4, n))
+        assert np.array_equal(a.output().view(np.uint64), b.output().view(np.uint64)), k
+        a.advance(u)
+        b.advance(u)
+    assert np.array_equal(a.pose().view(np.uint64), b.pose().view(np.uint64))
+    assert np.max(np.abs(a.output())) > 0.1          # the inputs moved the vehicle
