@@ -92,12 +92,13 @@ verify:
   duration: 60
   doublet: {start: 2, width: 10, amplitude: 1}
   disturbance: {time: 35, area: 0.05, width: 0.1}
-  faults: {dropout_at: 25, dropout_length: 0.5, stuck_at: 4, stuck_length: 20}
-  # the hovering R-50 is open-loop unstable: 20 s of full travel stuck is not recoverable
-  # (verify prints the longest stuck time that is). The saturation scenario's reference
-  # step asks for 3 times the cyclic's travel; the reference shaper keeps the vehicle
-  # (without it the coupled vehicle is lost)
-  expected: {stuck: diverges}
+  # the d_lon servo stuck at full travel for 2 s: the hovering R-50 is open-loop unstable,
+  # and verify finds 2.25 s the longest it recovers from (2 s without anti-windup), with
+  # the servos, sensors and gusts below, against the same flight without the fault; 20 s
+  # stuck is lost by any controller. The saturation scenario's reference step asks for 3
+  # times the cyclic's travel; the reference shaper keeps the vehicle (without it the
+  # coupled vehicle is lost). No scenario diverges.
+  faults: {dropout_at: 25, dropout_length: 0.5, stuck_at: 4, stuck_length: 2}
   # simulated bit for bit on the corners of the three derivatives the worst corner moves most
   perturbations: {Mu: 0.3, Lv: 0.3, Yv: 0.3}
   # and the acceptance grid of issue 10, +/-30 % in Xu, Xa, Mu, Lv, Yv and Nr (64 corners),

@@ -175,6 +175,11 @@ def test_verify_passes_for_every_example(cfg: Path, dtype: str, tmp_path: Path) 
     assert "fault: sensor dropout" in res.out and "back within 2 %" in res.out
     assert "fault: actuator stuck at limit" in res.out and "without anti-windup" in res.out
     assert "sample-time jitter" in res.out and "NON-FINITE" not in res.out
+    if cfg.stem == "r50_hover_full":    # issue 18: no scenario of the vehicle diverges
+        rows = [ln for ln in res.out.splitlines() if "diverged" in ln]
+        assert all(ln.lstrip().startswith("random + extreme") for ln in rows), rows
+        stuck = next(ln for ln in res.out.splitlines() if "fault: actuator stuck" in ln)
+        assert "recovered in" in stuck, stuck
 
 
 def test_verify_fails_when_the_c_is_tampered_with(tmp_path: Path) -> None:

@@ -86,3 +86,48 @@ def test_report_wording_of_the_stuck_actuator() -> None:
     kept = format_report(VerifyResult("c", "float32", "x", 0, (row(1.5, math.inf),), oracle,
                                       ()))
     assert "recovered in 1.50 s (without anti-windup 3, never)" in kept
+
+
+def test_a_stuck_actuator_in_gusts_is_judged_against_the_flight_without_the_fault() -> None:
+    """With gusts on the plant side the tracked speed is never within 2 % of the reference,
+    stuck actuator or not: the stuck scenario's recovery is measured against the same flight
+    without the fault (the same gust stream), so that a short stuck time reads recovered and
+    the longest recoverable time is not 0. Against the reference itself the same run never
+    recovers (what verify said before: the check that this one replaces could not pass)."""
+    from cdmgen.verify.batch import run_scenarios
+    from cdmgen.verify.scenarios import tracked_output
+    from cdmgen.verify.stuck import recovery_time
+
+    # examples/r50_hover_full.yaml: servos, sensors and moderate turbulence on the plant
+    # side, the d_lon servo stuck at full travel for 2 s
+    res = build(load_config(EXAMPLES / "r50_hover_full.yaml"))
+    scs, _ = build_scenarios(res)
+    sc = next(s for s in scs if s.name == "fault: actuator stuck at limit")
+    assert sc.env is not None and sc.env.turbulence is not None
+    u_idx, y_idx = plant_indices(res.design, res.controller)
+    t = res.ir.sample_time
+    delay = res.config.discretization.computation_delay
+    tr = run_scenarios(None, res.ir, [sc], u_idx, y_idx, t, delay)[0][0]
+    figs = fault_figures(res, sc, tr, {}, u_idx, y_idx, delay)
+    assert math.isfinite(figs["release_recovery_s"]), figs
+    assert math.isfinite(figs["release_recovery_no_aw_s"]), figs
+    assert 0 < figs["release_error"] < 1000
+    iy = res.design.plant.outputs.index(tracked_output(res))
+    off_ref = tr.y[:, iy] - sc.ref[:, 0]
+    assert math.isinf(recovery_time(off_ref, sc.window[1], 0.02, t))
+    # 3 s stuck in the same gusts is lost, and the search finds what is recovered
+    long = run_scenarios(None, res.ir, [sc_long := _stuck_for(sc, 3.0, t)], u_idx, y_idx, t,
+                         delay)[0][0]
+    figs = fault_figures(res, sc_long, long, {}, u_idx, y_idx, delay)
+    assert math.isinf(figs["release_recovery_s"])
+    assert 2.0 <= figs["recoverable_s"] < 3.0, figs
+
+
+def _stuck_for(sc, seconds: float, t: float):  # type: ignore[no-untyped-def]
+    """The stuck scenario held for ``seconds`` from the same start, at the same value."""
+    from dataclasses import replace
+
+    k0, _k1 = sc.window
+    (value,) = sc.stuck[k0].values()
+    k1 = k0 + round(seconds / t)
+    return replace(sc, stuck={k: {0: value} for k in range(k0, k1)}, window=(k0, k1))

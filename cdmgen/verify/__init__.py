@@ -434,7 +434,11 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
     Dropout: the largest deviation of the tracked output from the nominal run and the time
     after the dropout until it is back within 2 % of the doublet amplitude; stuck actuator:
     the largest tracking error after release and its recovery time, with anti-windup and
-    with the same controller without it (the reference interpreter, limits kept).
+    with the same controller without it (the reference interpreter, limits kept). With a
+    plant side (``verify.actuators`` / ``sensors`` / ``turbulence``) the stuck actuator's
+    error is taken against the same run without the fault (the same noise and gust
+    streams), since the gusts alone keep the vehicle off the reference by more than the
+    band.
 
     The reference runs of a stuck actuator are two batches (:func:`cdmgen.verify.batch.
     run_scenarios`, one lane per run): without anti-windup, the scenario and every
@@ -458,9 +462,6 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
             figs["dropout_deviation"] = float(np.max(np.abs(dev)))
             figs["dropout_recovery_s"] = recovery_time(dev, k1, band, t)
     elif sc.kind == "stuck":
-        err = tr.y[:, iy] - sc.ref[:, 0]
-        figs["release_error"] = float(np.max(np.abs(err[k1:])))
-        figs["release_recovery_s"] = recovery_time(err, k1, band, t)
         ir0 = replace(res.ir, anti_windup="none", commands=tuple(
             replace(c, aw_gain=None) for c in res.ir.commands), selftest_inputs=(),
             selftest_outputs=(), selftest_states=(), selftest_fresh=(), selftest_shaper=(),
@@ -471,17 +472,31 @@ def fault_figures(res: BuildResult, sc: Scenario, tr: Trace, traces: dict[str, T
         got = run_scenarios(None, ir0, [sc, *trials], u_idx, y_idx, t, delay)
         tr0 = got[0][0]
         no_aw = {m * step: g[0] for m, g in enumerate(got[1:])}
-        err0 = tr0.y[:, iy] - sc.ref[:, 0]
-        figs["release_error_no_aw"] = float(np.max(np.abs(err0[k1:])))
-        figs["release_recovery_no_aw_s"] = recovery_time(err0, k1, band, t)
         aw: dict[int, Trace] = {}
-        if math.isinf(figs["release_recovery_s"]) or math.isinf(
-                figs["release_recovery_no_aw_s"]):
+        # with a plant side (servos, sensor noise, gusts) the loop is never within the band
+        # of the reference itself: the fault's effect is measured against the same run without
+        # the fault (the candidate stuck for 0 steps: the same noise and gust streams)
+        twin = sc.env is not None
+        if twin:
             aw = {m * step: g[0] for m, g in enumerate(
                 run_scenarios(None, res.ir, trials, u_idx, y_idx, t, delay))}
-            figs["recoverable_s"] = longest_stuck(trials, list(aw.values()), step, iy, band, t)
+        base = aw[0].y[:, iy] if twin else sc.ref[:, 0]
+        base0 = no_aw[0].y[:, iy] if twin else sc.ref[:, 0]
+        err = tr.y[:, iy] - base
+        figs["release_error"] = float(np.max(np.abs(err[k1:])))
+        figs["release_recovery_s"] = recovery_time(err, k1, band, t)
+        err0 = tr0.y[:, iy] - base0
+        figs["release_error_no_aw"] = float(np.max(np.abs(err0[k1:])))
+        figs["release_recovery_no_aw_s"] = recovery_time(err0, k1, band, t)
+        if math.isinf(figs["release_recovery_s"]) or math.isinf(
+                figs["release_recovery_no_aw_s"]):
+            if not aw:
+                aw = {m * step: g[0] for m, g in enumerate(
+                    run_scenarios(None, res.ir, trials, u_idx, y_idx, t, delay))}
+            figs["recoverable_s"] = longest_stuck(trials, list(aw.values()), step, iy, band, t,
+                                                  aw[0] if twin else None)
             figs["recoverable_no_aw_s"] = longest_stuck(trials, list(no_aw.values()), step, iy,
-                                                   band, t)
+                                                        band, t, no_aw[0] if twin else None)
         if runs is not None:
             runs.update({"no_aw": tr0, "step": step, "aw_trials": aw, "no_aw_trials": no_aw})
     return figs

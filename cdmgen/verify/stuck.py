@@ -49,11 +49,17 @@ def stuck_trials(sc: Scenario, t: float, resolution: float = 0.25
 
 
 def longest_stuck(trials: list[Scenario], traces: list[Trace], step: int, iy: int, band: float,
-             t: float) -> float:
-    """Bisection over the candidates' runs: the longest stuck time [s] recovered from."""
+                  t: float, baseline: Trace | None = None) -> float:
+    """Bisection over the candidates' runs: the longest stuck time [s] recovered from.
+
+    A candidate is recovered when its tracked output is back within ``band`` of the
+    reference by the end, or of ``baseline``'s (the run without the fault, on the same
+    plant side) when given.
+    """
     table = {}
     for m, (trial, tr) in enumerate(zip(trials, traces, strict=True)):
-        err = tr.y[:, iy] - trial.ref[:, 0]
+        base = trial.ref[:, 0] if baseline is None else baseline.y[:, iy]
+        err = tr.y[:, iy] - base
         table[m * step] = bool(np.all(np.isfinite(err))) and math.isfinite(
             recovery_time(err, trial.window[1], band, t))
     lo, hi = 0, len(trials) - 1     # in units of `step`
