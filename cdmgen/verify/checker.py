@@ -25,8 +25,32 @@ Lanes = NDArray[Any]
 KINDS = ("command", "x", "cmd", "fault_count", "status", "reset code")
 
 
+class FirstMismatches:
+    """Each lane's first mismatch: ``first_step`` (N,) (-1: none), ``first_what``, ``detail``.
+
+    Shared by the runs of many lanes (:class:`BatchRun`, the batch mission's
+    :class:`~cdmgen.verify.mission_batch.MissionBatch`), whose dataclass fields they are.
+    """
+
+    first_step: NDArray[np.int64]
+    first_what: list[str]
+    detail: list[str]
+
+    @property
+    def mismatched(self) -> NDArray[np.intp]:
+        """Lanes with a mismatch."""
+        return np.flatnonzero(self.first_step >= 0)
+
+    def describe(self, lane: int) -> str:
+        """One line: where lane ``lane`` first differs (empty when it does not)."""
+        k = int(self.first_step[lane])
+        if k < 0:
+            return ""
+        return f"lane {lane}, step {k}: {self.first_what[lane]} {self.detail[lane]}"
+
+
 @dataclass
-class BatchRun:
+class BatchRun(FirstMismatches):
     """What a batch run recorded (the C's loop) and where the lanes first differ.
 
     Attributes
@@ -75,18 +99,6 @@ class BatchRun:
     def bit_exact(self) -> bool:
         """Every lane equal bit for bit at every step (False when nothing was compared)."""
         return self.compared and bool(np.all(self.first_step < 0))
-
-    @property
-    def mismatched(self) -> NDArray[np.int64]:
-        """Lanes with a mismatch."""
-        return np.flatnonzero(self.first_step >= 0)
-
-    def describe(self, lane: int) -> str:
-        """One line: where lane ``lane`` first differs (empty when it does not)."""
-        k = int(self.first_step[lane])
-        if k < 0:
-            return ""
-        return f"lane {lane}, step {k}: {self.first_what[lane]} {self.detail[lane]}"
 
     def controller_steps(self) -> int:
         """Controller steps run with the C (lanes x steps)."""

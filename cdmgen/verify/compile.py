@@ -150,6 +150,31 @@ def load(src_dir: Path, name: str, work: Path, opt: tuple[str, ...] = ("-O2",)) 
     ffi.set_source(modname, f'#include "{name}.h"\n' + batch_cdef(name),
                    include_dirs=[str(src_dir)], extra_objects=[str(obj), str(batch_obj)],
                    extra_compile_args=["-ffp-contract=off"])
+    return build_module(ffi, modname, work, name)
+
+
+def build_module(ffi: Any, modname: str, work: Path, name: str,
+                 what: str = "the cffi module") -> CModule:
+    """Compile a prepared ``cffi.FFI`` (``cdef`` and ``set_source`` done) and import it.
+
+    Parameters
+    ----------
+    ffi : cffi.FFI
+        The FFI, its source set under ``modname``.
+    modname : str
+        Its unique module name.
+    work : Path
+        Scratch directory.
+    name : str
+        The functions' prefix (:attr:`CModule.name`).
+    what : str
+        What is built, for the error.
+
+    Raises
+    ------
+    CheckFailed
+        The build failed, or the process flushes subnormals to zero after loading it.
+    """
     try:
         from contextlib import redirect_stderr, redirect_stdout
         from io import StringIO
@@ -157,7 +182,7 @@ def load(src_dir: Path, name: str, work: Path, opt: tuple[str, ...] = ("-O2",)) 
         with redirect_stdout(StringIO()), redirect_stderr(StringIO()):
             path = ffi.compile(tmpdir=str(work), verbose=False)
     except Exception as exc:  # cffi raises VerificationError and distutils errors
-        raise CheckFailed(f"building the cffi module failed: {exc}") from None
+        raise CheckFailed(f"building {what} failed: {exc}") from None
     spec = importlib.util.spec_from_file_location(modname, path)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)

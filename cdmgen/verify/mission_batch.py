@@ -36,6 +36,7 @@ from ..build_supervisor import SupervisorBuild
 from ..codegen.supervisor_batch import SupBatchState, SupervisorBatchReference
 from ..codegen.supervisor_ir import STATUS_SWITCHED
 from ..errors import ConfigError
+from .checker import FirstMismatches
 from .compile import CModule
 from .mission_lanes import LanePlant
 from .mission_plant import SPEED, failure_windows, phases, references, speed_reference
@@ -123,7 +124,7 @@ class Timing:
 
 
 @dataclass
-class MissionBatch:
+class MissionBatch(FirstMismatches):
     """N missions flown with the C in the loop.
 
     Attributes
@@ -165,18 +166,6 @@ class MissionBatch:
     def bit_exact(self) -> bool:
         """Every lane equal to the reference at every step (False when not checked)."""
         return self.checked and bool(np.all(self.first_step < 0))
-
-    @property
-    def mismatched(self) -> NDArray[np.intp]:
-        """Lanes with a mismatch."""
-        return np.flatnonzero(self.first_step >= 0)
-
-    def describe(self, lane: int) -> str:
-        """One line: where lane ``lane`` first differs (empty when it does not)."""
-        k = int(self.first_step[lane])
-        if k < 0:
-            return ""
-        return f"lane {lane}, step {k}: {self.first_what[lane]} {self.detail[lane]}"
 
     @property
     def controller_steps(self) -> int:

@@ -11,17 +11,14 @@ controllers' verification modules do not carry them.
 from __future__ import annotations
 
 import atexit
-import importlib.util
 import shutil
-import sys
 import tempfile
 import threading
 import uuid
 from pathlib import Path
 
-from ..errors import CheckFailed
 from ..resources import c_runtime_dir
-from .compile import CModule, check_fp_environment, compile_object
+from .compile import CModule, build_module, compile_object
 
 #: the prefix of the functions (``cdmgen_sixdof_period``, ``cdmgen_sixdof_attitude``)
 NAME = "cdmgen"
@@ -63,21 +60,6 @@ def _build() -> CModule:
     ffi.cdef(CDEF)
     ffi.set_source(modname, CDEF, extra_objects=[str(obj)],
                    extra_compile_args=["-ffp-contract=off"], libraries=["m"])
-    try:
-        from contextlib import redirect_stderr, redirect_stdout
-        from io import StringIO
-
-        with redirect_stdout(StringIO()), redirect_stderr(StringIO()):
-            path = ffi.compile(tmpdir=str(work), verbose=False)
-    except Exception as exc:  # cffi raises VerificationError and distutils errors
-        raise CheckFailed(f"building the 6-DOF plant's cffi module failed: {exc}") from None
-    spec = importlib.util.spec_from_file_location(modname, path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[modname] = mod
-    spec.loader.exec_module(mod)
-    check_fp_environment()
-    return CModule(ffi=mod.ffi, lib=mod.lib, name=NAME, module=mod)
-
+    return build_module(ffi, modname, work, NAME, "the 6-DOF plant's cffi module")
 
 __all__ = ["sixdof_module"]
