@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import os
 import re
 import subprocess
 import sys
@@ -38,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import load_average  # bench/machine.py, beside this script
 
 from cdmgen.build import BuildResult, build, plant_indices
 from cdmgen.config.core import load_config
@@ -142,14 +142,6 @@ def _children_cpu() -> float:
     return float(ru.ru_utime + ru.ru_stime)
 
 
-def _load() -> str:
-    """The load averages (1, 5, 15 min) and the CPU count, as ``uptime`` shows them."""
-    if not hasattr(os, "getloadavg"):
-        return "load average unknown"
-    a, b, c = os.getloadavg()
-    return f"load average {a:.2f}, {b:.2f}, {c:.2f} on {os.cpu_count()} CPUs"
-
-
 def main() -> None:
     """Run the benchmark and print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -165,7 +157,7 @@ def main() -> None:
     args = ap.parse_args()
     bm = _bench_module()
     print(f"Controller steps per second with the generated C in the loop ({args.n:,} plants x "
-          f"{args.steps:,} steps per batch; {_load()})")
+          f"{args.steps:,} steps per batch; {load_average()})")
     print(f"  {'controller':<15} {'nx':>3} {'scalar C+ref':>13} {'batch C+ref':>13} "
           f"{'batch C only':>13} {'pc forced':>12} {'pc per-step':>12} {'batch/forced':>13}"
           f"  bit-exact")
@@ -193,7 +185,7 @@ def main() -> None:
     for name, chk in rates:
         print(f"  goal >= 1,000,000 checked steps/s, {name}: {chk:,.0f} "
               f"({'met' if chk >= 1e6 else 'NOT met'})")
-    print(f"  ({_load()} at the end)")
+    print(f"  ({load_average()} at the end)")
     if args.missions:
         print(f"\nThe Monte Carlo of the mission (bench/bench_mission.py -n {args.missions}: "
               "the bundled supervisor on the nonlinear 6-DOF R-50, every step of every "
@@ -239,7 +231,7 @@ def main() -> None:
         print(f"  time responses of the {args.n:,} plants with the C in the loop: {tr:.1f} s "
               f"(goal: well under a minute: {'met' if tr < 45 else 'NOT met'})")
     print(f"  {line}")
-    print(f"  ({_load()} at the end)")
+    print(f"  ({load_average()} at the end)")
 
 
 if __name__ == "__main__":

@@ -29,10 +29,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import tempfile
 import time
 from pathlib import Path
+
+from machine import load_average  # bench/machine.py, beside this script
 
 from cdmgen.build_supervisor import build_supervisor
 from cdmgen.config.core import loads_config
@@ -45,14 +46,6 @@ from cdmgen.verify.mission_plant import plant_family
 from cdmgen.verify.mission_vehicle import sixdof_lanes
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _load() -> str:
-    """The load averages (1, 5, 15 min) and the CPU count, as ``uptime`` shows them."""
-    if not hasattr(os, "getloadavg"):
-        return "load average unknown"
-    a, b, c = os.getloadavg()
-    return f"load average {a:.2f}, {b:.2f}, {c:.2f} on {os.cpu_count()} CPUs"
 
 
 def main() -> None:
@@ -81,7 +74,7 @@ def main() -> None:
     fam = plant_family(sb)
     print(f"The Monte Carlo of {sb.ir.name}'s mission with the supervisor's C in the loop "
           f"({len(sb.ir.modes)} modes, {sb.ir.nx} controller states, {sb.ir.nu} commands; "
-          f"{_load()})")
+          f"{load_average()})")
     sup = sb.config.supervisor
     assert sup is not None
     nonlinear = sup.mission.plant == "nonlinear"
@@ -119,7 +112,7 @@ def main() -> None:
         full = round(sup.mission.duration / sb.ir.sample_time)
         cut = (f"; the missions were cut at {b.steps:,} of their {full:,} steps, so the "
                "end-of-mission checks fail") if b.steps < full else ""
-        print(f"    {mc.verdict.share:.1%} completed within the envelope{cut} ({_load()})")
+        print(f"    {mc.verdict.share:.1%} completed within the envelope{cut} ({load_average()})")
         _study, a, bb, values = perturbed_family(sb, args.n)
         seeds = [int(x) for x in mc.seeds]
         if nonlinear:
@@ -140,7 +133,7 @@ def main() -> None:
         print(f"  goal 1,000 missions of 10,000 steps in under a minute: {per_10k:.1f} s per "
               f"1,000 missions of 10,000 steps ({tm.wall:.1f} s for {b.lanes:,} of "
               f"{b.steps:,}; {'met' if per_10k < 60 else 'NOT met'})")
-    print(f"  ({_load()} at the end)")
+    print(f"  ({load_average()} at the end)")
 
 
 if __name__ == "__main__":
